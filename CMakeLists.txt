@@ -1,0 +1,65 @@
+cmake_minimum_required(VERSION 3.25)
+project(odm VERSION 0.1.0 DESCRIPTION "Online Decision MetaMorphFormer toolkit" LANGUAGES CXX)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+# The library: headers only. No optimisation or -march flags here; they would leak into every
+# consumer (and -ffast-math would break their NaN checks). CMakePresets.json carries them.
+add_library(odm INTERFACE)
+add_library(odm::odm ALIAS odm)
+target_include_directories(odm INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(odm INTERFACE cxx_std_20)
+target_link_libraries(odm INTERFACE Eigen3::Eigen)
+
+if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
+  set(ODM_IS_TOP_LEVEL ON)
+else()
+  set(ODM_IS_TOP_LEVEL OFF)
+endif()
+option(ODM_BUILD_TESTS "Build odm's tests" ${ODM_IS_TOP_LEVEL})
+option(ODM_BUILD_EXAMPLES "Build odm's examples" ${ODM_IS_TOP_LEVEL})
+option(ODM_BUILD_BENCHMARKS "Build odm's benchmarks" ${ODM_IS_TOP_LEVEL})
+
+if(ODM_IS_TOP_LEVEL)
+  set(CMAKE_CXX_EXTENSIONS OFF)
+  find_program(ODM_CCACHE ccache)
+  if(ODM_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${ODM_CCACHE})
+  endif()
+endif()
+
+# Warnings for odm's own targets (not exported).
+add_library(odm_warnings INTERFACE)
+# GCC 12 reports its own _mm512_undefined_* intrinsics, inlined from Eigen's AVX-512 code, as
+# uninitialized (GCC bug 105593, fixed in 13); pragmas cannot scope warnings raised after inlining.
+target_compile_options(odm_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+  $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-uninitialized;-Wno-maybe-uninitialized>)
+
+if(ODM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(ODM_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(ODM_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
+# Installation: headers, the exported target, and a package config with its version file, so a
+# host project can find_package(odm 0.1) or add_subdirectory() this tree.
+install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS odm EXPORT odmTargets)
+set(ODM_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/odm)
+install(EXPORT odmTargets NAMESPACE odm:: DESTINATION ${ODM_CMAKE_DIR})
+configure_package_config_file(cmake/odmConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/odmConfig.cmake INSTALL_DESTINATION ${ODM_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/odmConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/odmConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/odmConfigVersion.cmake DESTINATION ${ODM_CMAKE_DIR})

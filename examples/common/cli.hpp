@@ -1,0 +1,77 @@
+// A small command-line reader for the example programs: --name value pairs with defaults,
+// --help, and an error naming the flag for anything it cannot parse.
+#pragma once
+
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace odm::examples {
+
+class Cli {
+ public:
+  Cli(int argc, char** argv, std::string usage) : usage_(std::move(usage)) {
+    for (int i = 1; i < argc; ++i) {
+      std::string a = argv[i];
+      if (a == "--help" || a == "-h") {
+        help_ = true;
+        continue;
+      }
+      if (a.rfind("--", 0) != 0 || i + 1 >= argc)
+        throw std::invalid_argument("expected --flag value, got '" + a + "'");
+      given_[a.substr(2)] = argv[++i];
+    }
+  }
+
+  long integer(const std::string& name, long fallback, long lo, long hi) {
+    const std::string v = take(name, std::to_string(fallback), "integer");
+    char* end = nullptr;
+    const long x = std::strtol(v.c_str(), &end, 10);
+    if (end == v.c_str() || *end != '\0' || x < lo || x > hi)
+      throw std::invalid_argument("--" + name + ": '" + v + "' is not an integer in [" +
+                                  std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return x;
+  }
+  double real(const std::string& name, double fallback, double lo, double hi) {
+    const std::string v = take(name, std::to_string(fallback), "number");
+    char* end = nullptr;
+    const double x = std::strtod(v.c_str(), &end);
+    if (end == v.c_str() || *end != '\0' || !(x >= lo && x <= hi))
+      throw std::invalid_argument("--" + name + ": '" + v + "' is not a number in [" +
+                                  std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return x;
+  }
+  std::string text(const std::string& name, const std::string& fallback) {
+    return take(name, fallback, "text");
+  }
+
+  // Call after reading every flag: prints help, or rejects flags nobody asked for.
+  bool finish() {
+    if (help_) {
+      std::printf("%s\n\noptions:\n", usage_.c_str());
+      for (const auto& line : help_lines_) std::printf("  %s\n", line.c_str());
+      return false;
+    }
+    for (const auto& [k, v] : given_)
+      if (!used_.count(k)) throw std::invalid_argument("unknown flag --" + k);
+    return true;
+  }
+
+ private:
+  std::string take(const std::string& name, const std::string& fallback, const char* kind) {
+    help_lines_.push_back("--" + name + " <" + kind + ">  (default " + fallback + ")");
+    used_[name] = true;
+    auto it = given_.find(name);
+    return it == given_.end() ? fallback : it->second;
+  }
+  std::string usage_;
+  std::map<std::string, std::string> given_;
+  std::map<std::string, bool> used_;
+  std::vector<std::string> help_lines_;
+  bool help_ = false;
+};
+
+}  // namespace odm::examples

@@ -1,0 +1,217 @@
+// Graph: an ordered list of statements over storage bound once.
+//
+//   Graph<float> g;
+//   auto x = g.input(64, 3);                        // data: set its value before each forward
+//   auto h = g.let(relu(linear(x, W1, b1)));         // one statement: fused where it can be
+//   auto loss = g.let(mse(linear(h, W2, b2), y));
+//   ... each step: x.assign(batch); g.forward(); g.backward(loss); optimizer.step();
+//
+// forward() runs the statements in order, backward() in reverse, so a value used by several
+// statements is computed once and its adjoint gathered from all of them before it is propagated.
+// All values, adjoints and scratch live in the graph's arena, reserved when statements are added;
+// after the first step, forward and backward allocate nothing.
+#pragma once
+
+#include <algorithm>
+#include <deque>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "odm/ad/expression.hpp"
+#include "odm/core/arena.hpp"
+
+namespace odm::ad {
+
+struct BackwardOptions {
+  // Add this pass's gradient to the parameters' gradients instead of overwriting them
+  // (accumulating over micro-batches).
+  bool accumulate_params = false;
+};
+
+template <class S>
+class Graph {
+ public:
+  using Scalar = S;
+
+  Graph() = default;
+  Graph(const Graph&) = delete;
+  Graph& operator=(const Graph&) = delete;
+
+  // A leaf whose value the caller sets before each forward. With GradMode::accumulate its
+  // gradient is kept and added to by every backward pass until zero_grad().
+  template <Index R = Dynamic, Index C = Dynamic>
+  Var<S, R, C> input(Index rows, Index cols, GradMode mode = GradMode::none,
+                     std::string name = {}) {
+    if (rows < 0 || cols < 0) throw_shape("odm::ad::Graph::input", "negative size");
+    if (mode == GradMode::overwrite)
+      throw UsageError("odm::ad::Graph::input: inputs keep or drop gradients; use a Param");
+    Slot<S>* s = new_slot(rows, cols, SlotKind::input, std::move(name));
+    s->mode = mode;
+    s->fresh = false;
+    return Var<S, R, C>(s);
+  }
+  template <Index R, Index C>
+  Var<S, R, C> input(GradMode mode = GradMode::none, std::string name = {}) {
+    static_assert(R != Dynamic && C != Dynamic, "give the runtime shape of a Dynamic input");
+    return input<R, C>(R, C, mode, std::move(name));
+  }
+
+  Mask mask(Index rows, Index cols) {
+    if (rows < 0 || cols < 0) throw_shape("odm::ad::Graph::mask", "negative size");
+    bool* data = arena_.allocate<bool>(static_cast<std::size_t>(rows * cols));
+    std::fill(data, data + rows * cols, true);
+    return Mask(data, rows, cols);
+  }
+  Indices indices(Index size) {
+    if (size < 0) throw_shape("odm::ad::Graph::indices", "negative size");
+    return Indices(arena_.allocate<Index>(static_cast<std::size_t>(size)), size);
+  }
+
+  // Add a statement: evaluate expr into a new Var on each forward.
+  template <Operand E>
+  auto let(E&& expr, std::string name = {}) {
+    using X = expr_t<E>;
+    static_assert(std::is_same_v<typename X::Scalar, S>, "expression scalar differs from graph's");
+    auto statement = std::make_unique<Statement<X>>(to_expr(std::forward<E>(expr)));
+    Slot<S>* target = new_slot(statement->expr.rows(), statement->expr.cols(),
+                               SlotKind::intermediate, std::move(name));
+    statement->target = target;
+    if constexpr (X::kMaterializes) {
+      statement->expr.bind_into(*this, target);
+    } else {
+      statement->expr.bind(*this);
+    }
+    producer_.push_back(target);
+    statements_.push_back(std::move(statement));
+    return Var<S, X::RowsAtCompileTime, X::ColsAtCompileTime>(target);
+  }
+
+  void forward() {
+    for (auto& s : statements_) s->forward();
+  }
+
+  // Reverse pass from a 1x1 output (seed 1).
+  void backward(const Var<S>& out, BackwardOptions options = {}) {
+    if (out.rows() != 1 || out.cols() != 1)
+      throw UsageError("odm::ad::Graph::backward: output is " +
+                       shape_string(out.rows(), out.cols()) +
+                       ", not 1x1; pass a seed of its shape");
+    run_backward(out, nullptr, options);
+  }
+  // Reverse pass with an explicit seed (the adjoint of out).
+  template <class D>
+  void backward(const Var<S>& out, const Eigen::DenseBase<D>& seed, BackwardOptions options = {}) {
+    detail::check_assign_shape("odm::ad::Graph::backward seed", out.rows(), out.cols(), seed);
+    seed_.resize(out.rows(), out.cols());  // no allocation once sized
+    seed_ = seed.template cast<S>();
+    run_backward(out, seed_.data(), options);
+  }
+
+  std::size_t statements() const { return statements_.size(); }
+  std::size_t bytes_reserved() const { return arena_.bytes_reserved(); }
+
+  // ------------------------------------------------------------------------------------------
+  // Used by nodes while they bind.
+
+  Slot<S>* internal_slot(Index rows, Index cols) {
+    return new_slot(rows, cols, SlotKind::intermediate, {});
+  }
+  template <class T = S>
+  T* scratch(Index count) {
+    return arena_.allocate<T>(static_cast<std::size_t>(std::max<Index>(count, 0)));
+  }
+  void use_leaf(Slot<S>* s) {
+    if (s->kind == SlotKind::param) {
+      if (std::find(params_.begin(), params_.end(), s) == params_.end()) params_.push_back(s);
+    } else if (s->owner != this) {
+      throw UsageError("odm::ad::Graph: a Var of another graph is used here" +
+                       (s->name.empty() ? std::string() : " (" + s->name + ")"));
+    }
+  }
+
+ private:
+  struct StatementBase {
+    virtual ~StatementBase() = default;
+    virtual void forward() = 0;
+    virtual void backward() = 0;
+    virtual bool requires_grad() const = 0;
+    Slot<S>* target = nullptr;
+  };
+  template <class X>
+  struct Statement final : StatementBase {
+    explicit Statement(X e) : expr(std::move(e)) {}
+    void forward() override {
+      expr.forward();
+      if constexpr (!X::kMaterializes)
+        mutable_value_of<S, X::RowsAtCompileTime, X::ColsAtCompileTime>(*this->target) =
+            expr.value();
+    }
+    void backward() override {
+      if (this->target->fresh) return;  // no gradient reached this value
+      if constexpr (X::kMaterializes) {
+        expr.propagate();
+      } else {
+        expr.backward(ConstArrayMap<S, X::RowsAtCompileTime, X::ColsAtCompileTime>(
+            this->target->grad, this->target->rows, this->target->cols));
+      }
+    }
+    bool requires_grad() const override { return expr.requires_grad(); }
+    X expr;
+  };
+
+  Slot<S>* new_slot(Index rows, Index cols, SlotKind kind, std::string name) {
+    Slot<S>& s = slots_.emplace_back();
+    const auto n = static_cast<std::size_t>(rows * cols);
+    s.value = arena_.allocate<S>(n);
+    s.grad = arena_.allocate<S>(n);
+    s.rows = rows;
+    s.cols = cols;
+    s.kind = kind;
+    s.mode = kind == SlotKind::intermediate ? GradMode::overwrite : GradMode::none;
+    s.owner = this;
+    s.name = std::move(name);
+    return &s;
+  }
+
+  void run_backward(const Var<S>& out, const S* seed, BackwardOptions options) {
+    Slot<S>* o = out.slot();
+    const auto it = std::find(producer_.begin(), producer_.end(), o);
+    if (it == producer_.end())
+      throw UsageError("odm::ad::Graph::backward: the output is not a statement of this graph");
+    const std::size_t last = static_cast<std::size_t>(it - producer_.begin());
+
+    for (Slot<S>& s : slots_)
+      if (s.kind == SlotKind::intermediate) s.fresh = true;
+    for (std::size_t i = 0; i <= last; ++i)  // frozen parameters may have changed since build
+      statements_[i]->target->mode =
+          statements_[i]->requires_grad() ? GradMode::overwrite : GradMode::none;
+    for (Slot<S>* p : params_) p->fresh = !options.accumulate_params && p->requires_grad();
+
+    if (o->requires_grad()) {
+      auto g = grad_of(*o);
+      if (seed) {
+        g = ConstArrayMap<S>(seed, o->rows, o->cols);
+      } else {
+        g.setConstant(S(1));
+      }
+      o->fresh = false;
+      for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
+    }
+    for (Slot<S>* p : params_)  // a parameter no gradient reached has gradient zero
+      if (p->fresh) {
+        grad_of(*p).setZero();
+        p->fresh = false;
+      }
+  }
+
+  Arena arena_;
+  std::deque<Slot<S>> slots_;  // deque: slots keep their address as the graph grows
+  std::vector<std::unique_ptr<StatementBase>> statements_;
+  std::vector<Slot<S>*> producer_;  // target of statement i
+  std::vector<Slot<S>*> params_;    // parameters used by this graph
+  Eigen::Array<S, Dynamic, Dynamic, Eigen::RowMajor> seed_;
+};
+
+}  // namespace odm::ad

@@ -1,0 +1,113 @@
+// SvgPlot: line charts written as standalone SVG files (no dependencies; any browser opens them).
+//
+//   SvgPlot plot("MLP fit", "step", "MSE");
+//   plot.log_y = true;
+//   plot.add("train", xs, ys);
+//   plot.save("out/loss.svg");
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace odm::io {
+
+class SvgPlot {
+ public:
+  SvgPlot(std::string title, std::string x_label, std::string y_label)
+      : title_(std::move(title)), x_label_(std::move(x_label)), y_label_(std::move(y_label)) {}
+
+  bool log_y = false;
+  int width = 720, height = 440;
+
+  void add(std::string name, std::vector<double> x, std::vector<double> y) {
+    if (x.size() != y.size()) throw std::invalid_argument("SvgPlot::add: x and y lengths differ");
+    series_.push_back({std::move(name), std::move(x), std::move(y)});
+  }
+
+  std::string svg() const {
+    double x0 = inf(), x1 = -inf(), y0 = inf(), y1 = -inf();
+    for (const auto& s : series_)
+      for (std::size_t i = 0; i < s.x.size(); ++i) {
+        if (!usable(s.y[i]) || !std::isfinite(s.x[i])) continue;
+        x0 = std::min(x0, s.x[i]), x1 = std::max(x1, s.x[i]);
+        y0 = std::min(y0, ty(s.y[i])), y1 = std::max(y1, ty(s.y[i]));
+      }
+    if (!(x0 <= x1)) x0 = 0, x1 = 1;
+    if (!(y0 <= y1)) y0 = 0, y1 = 1;
+    if (x0 == x1) x1 = x0 + 1;
+    if (y0 == y1) y0 -= 0.5, y1 += 0.5;
+    const double pad = 0.04 * (y1 - y0);
+    y0 -= pad, y1 += pad;
+    const double L = 80, R = width - 20.0, T = 40, B = height - 55.0;
+    auto px = [&](double x) { return L + (x - x0) / (x1 - x0) * (R - L); };
+    auto py = [&](double y) { return B - (y - y0) / (y1 - y0) * (B - T); };
+
+    std::ostringstream o;
+    o << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << height
+      << "' font-family='sans-serif' font-size='12'>\n<rect width='100%' height='100%' "
+         "fill='white'/>\n";
+    o << "<text x='" << width / 2 << "' y='22' text-anchor='middle' font-size='15'>"
+      << escape(title_) << "</text>\n";
+    for (int i = 0; i <= 5; ++i) {  // grid and tick labels
+      const double fx = x0 + (x1 - x0) * i / 5, fy = y0 + (y1 - y0) * i / 5;
+      o << "<line x1='" << px(fx) << "' y1='" << T << "' x2='" << px(fx) << "' y2='" << B
+        << "' stroke='#e4e4e4'/>\n<text x='" << px(fx) << "' y='" << B + 16
+        << "' text-anchor='middle'>" << number(fx) << "</text>\n";
+      o << "<line x1='" << L << "' y1='" << py(fy) << "' x2='" << R << "' y2='" << py(fy)
+        << "' stroke='#e4e4e4'/>\n<text x='" << L - 6 << "' y='" << py(fy) + 4
+        << "' text-anchor='end'>" << number(log_y ? std::pow(10.0, fy) : fy) << "</text>\n";
+    }
+    o << "<rect x='" << L << "' y='" << T << "' width='" << R - L << "' height='" << B - T
+      << "' fill='none' stroke='#444'/>\n";
+    o << "<text x='" << (L + R) / 2 << "' y='" << height - 14 << "' text-anchor='middle'>"
+      << escape(x_label_) << "</text>\n";
+    o << "<text transform='translate(16," << (T + B) / 2 << ") rotate(-90)' text-anchor='middle'>"
+      << escape(y_label_) << (log_y ? " (log scale)" : "") << "</text>\n";
+    static const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b"};
+    for (std::size_t k = 0; k < series_.size(); ++k) {
+      const auto& s = series_[k];
+      o << "<polyline fill='none' stroke-width='1.6' stroke='" << colors[k % 6] << "' points='";
+      for (std::size_t i = 0; i < s.x.size(); ++i)
+        if (usable(s.y[i])) o << px(s.x[i]) << "," << py(ty(s.y[i])) << " ";
+      o << "'/>\n<text x='" << R - 8 << "' y='" << T + 16 + 16 * k << "' text-anchor='end' fill='"
+        << colors[k % 6] << "'>" << escape(s.name) << "</text>\n";
+    }
+    o << "</svg>\n";
+    return o.str();
+  }
+
+  void save(const std::string& path) const {
+    std::ofstream f(path);
+    if (!f) throw std::runtime_error("SvgPlot::save: cannot write " + path);
+    f << svg();
+  }
+
+ private:
+  struct Series {
+    std::string name;
+    std::vector<double> x, y;
+  };
+  static double inf() { return std::numeric_limits<double>::infinity(); }
+  bool usable(double y) const { return std::isfinite(y) && (!log_y || y > 0); }
+  double ty(double y) const { return log_y ? std::log10(y) : y; }
+  static std::string number(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3g", v);
+    return buf;
+  }
+  static std::string escape(const std::string& s) {
+    std::string r;
+    for (char c : s) r += c == '<' ? "&lt;" : c == '>' ? "&gt;" : c == '&' ? "&amp;" : std::string(1, c);
+    return r;
+  }
+  std::string title_, x_label_, y_label_;
+  std::vector<Series> series_;
+};
+
+}  // namespace odm::io

@@ -1,0 +1,216 @@
+// Row-major GEMM: C = op(A) op(B), or C += op(A) op(B).
+//
+// Why odm has its own: at ODM's shapes (1280x128 times 128x128) Eigen 3.4's product reaches about
+// 150 GFLOP/s here and allocates its packing buffers on the heap on every call (a 512 KiB block,
+// paid in fresh pages on this VM); OpenBLAS with AVX-512 reaches about 200. This kernel follows
+// the GotoBLAS/BLIS scheme (pack a KC x NC block of B into NR-wide panels; a register-blocked
+// MR x NR micro-kernel) but reads A in place instead of packing it: A's MR rows stream through L1
+// and the pack costs more than it saves at these sizes. The pack buffer is one per thread and
+// fixed in size, so a steady-state call allocates nothing. See docs/design/0003-own-gemm.md.
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <memory>
+#include <new>
+
+#include "odm/core/eigen.hpp"
+
+#include "odm/core/error.hpp"
+#include "odm/kernels/simd.hpp"
+
+namespace odm::kernels {
+
+enum class Trans : bool { no = false, yes = true };
+
+template <class S>
+struct GemmTile {
+  static constexpr int lanes = Simd<S>::lanes;
+  // 12 x 2 accumulators of 32 registers (AVX-512), 6 x 2 of 16 (AVX2); measured best in
+  // benchmarks/bench_gemm.cpp among 6x64, 8x48, 12x32 and 14x32 for float on Zen 5.
+  static constexpr int mr = kSimdRegisters >= 32 ? 12 : (lanes > 1 ? 6 : 4);
+  static constexpr int nr = lanes > 1 ? 2 * lanes : 4;
+  static constexpr Index kc = 256;
+  static constexpr Index nc = 512;
+};
+
+namespace detail {
+
+// One MR x NR tile: c = (accumulate ? c : 0) + sum_k a(:,k) b(k,:). a(i,k) = a[i*ras + k*cas];
+// b is a packed panel, kc rows of NR contiguous values.
+template <class S>
+inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
+                         const S* __restrict b, S* c, Index ldc, bool accumulate) {
+  using V = Simd<S>;
+  constexpr int MR = GemmTile<S>::mr, NR = GemmTile<S>::nr, NV = NR / V::lanes;
+  typename V::Packet acc[MR][NV];
+  for (int i = 0; i < MR; ++i)
+    for (int j = 0; j < NV; ++j) acc[i][j] = V::zero();
+  for (Index k = 0; k < kc; ++k) {
+    typename V::Packet bv[NV];
+    for (int j = 0; j < NV; ++j) bv[j] = V::load(b + k * NR + j * V::lanes);
+    for (int i = 0; i < MR; ++i) {
+      const auto av = V::set1(a[i * ras + k * cas]);
+      for (int j = 0; j < NV; ++j) acc[i][j] = V::fma(av, bv[j], acc[i][j]);
+    }
+  }
+  for (int i = 0; i < MR; ++i)
+    for (int j = 0; j < NV; ++j) {
+      S* p = c + i * ldc + j * V::lanes;
+      V::store(p, accumulate ? V::add(V::load(p), acc[i][j]) : acc[i][j]);
+    }
+}
+
+// Pack B(pc:pc+kc, jc:jc+nc) into panels of NR columns, zero-padded: panel p holds kc rows of NR.
+template <class S>
+inline void pack_b(Index kc, Index nc, const S* B, Index rbs, Index cbs, S* dst) {
+  constexpr int NR = GemmTile<S>::nr;
+  for (Index jr = 0; jr < nc; jr += NR) {
+    const Index nr = std::min<Index>(NR, nc - jr);
+    S* panel = dst + jr * kc;
+    if (cbs == 1) {
+      for (Index k = 0; k < kc; ++k) {
+        const S* src = B + k * rbs + jr;
+        Index j = 0;
+        for (; j < nr; ++j) panel[k * NR + j] = src[j];
+        for (; j < NR; ++j) panel[k * NR + j] = S(0);
+      }
+    } else {  // columns of B are rows in memory: read each sequentially
+      for (Index j = 0; j < NR; ++j) {
+        if (j < nr) {
+          const S* src = B + (jr + j) * cbs;
+          for (Index k = 0; k < kc; ++k) panel[k * NR + j] = src[k * rbs];
+        } else {
+          for (Index k = 0; k < kc; ++k) panel[k * NR + j] = S(0);
+        }
+      }
+    }
+  }
+}
+
+template <class S>
+struct AlignedFree {
+  void operator()(S* p) const { ::operator delete(p, std::align_val_t{64}); }
+};
+
+// The pack buffer of the calling thread: KC x NC scalars, allocated on the thread's first call.
+template <class S>
+inline S* pack_buffer() {
+  constexpr Index size = GemmTile<S>::kc * (GemmTile<S>::nc + GemmTile<S>::nr);
+  thread_local std::unique_ptr<S, AlignedFree<S>> buffer(
+      static_cast<S*>(::operator new(sizeof(S) * size, std::align_val_t{64})));
+  return buffer.get();
+}
+
+// C(i,j) (+)= sum_k A(i,k) B(k,j) as dot products: A(i,:) and B(:,j) contiguous in k.
+template <class S>
+inline void gemm_dots(Index M, Index N, Index K, const S* A, Index lda, const S* Bt, Index ldbt,
+                      S* C, Index ldc, bool accumulate) {
+  using Vec = Eigen::Map<const Eigen::Matrix<S, Eigen::Dynamic, 1>>;
+  for (Index i = 0; i < M; ++i) {
+    const Vec a(A + i * lda, K);
+    for (Index j = 0; j < N; ++j) {
+      const S d = a.dot(Vec(Bt + j * ldbt, K));
+      C[i * ldc + j] = accumulate ? C[i * ldc + j] + d : d;
+    }
+  }
+}
+
+}  // namespace detail
+
+// C (M x N, leading dimension ldc) = op(A) op(B)   when accumulate is false (C is not read), or
+// C += op(A) op(B) when accumulate is true. op(A) is M x K: A itself (M x K, lda) or, with
+// Trans::yes, the transpose of a K x M matrix. Likewise op(B) is K x N. All storage row-major.
+template <class S>
+void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B, Index ldb,
+          Trans tb, S* C, Index ldc, bool accumulate) {
+  using Tile = GemmTile<S>;
+  constexpr int MR = Tile::mr, NR = Tile::nr;
+  if (M <= 0 || N <= 0) return;
+  if (K <= 0) {
+    if (!accumulate)
+      for (Index i = 0; i < M; ++i) std::fill(C + i * ldc, C + i * ldc + N, S(0));
+    return;
+  }
+  // Element strides: A(i,k) = A[i*ras + k*cas], B(k,j) = B[k*rbs + j*cbs].
+  const Index ras = ta == Trans::no ? lda : 1, cas = ta == Trans::no ? 1 : lda;
+  const Index rbs = tb == Trans::no ? ldb : 1, cbs = tb == Trans::no ? 1 : ldb;
+
+  // Few rows or few columns: a padded register tile would mostly compute zeros, and packing B
+  // would cost more than the product. Use dot products or row updates instead.
+  const bool few_rows = M < MR / 2, few_cols = N < NR / 2;
+  if (few_rows && tb == Trans::no) {  // C(i,:) += A(i,k) B(k,:), rows of B contiguous
+    using Row = Eigen::Map<Eigen::Array<S, 1, Eigen::Dynamic>>;
+    using ConstRow = Eigen::Map<const Eigen::Array<S, 1, Eigen::Dynamic>>;
+    for (Index i = 0; i < M; ++i) {
+      Row c(C + i * ldc, N);
+      if (!accumulate) c.setZero();
+      for (Index k = 0; k < K; ++k) c += A[i * ras + k * cas] * ConstRow(B + k * rbs, N);
+    }
+    return;
+  }
+  if (few_rows || few_cols) {  // dot products of rows of A with columns of B, copied if strided
+    S* work = detail::pack_buffer<S>();
+    constexpr Index work_size = Tile::kc * Tile::nc;
+    const Index copy_b = tb == Trans::yes ? 0 : N * K, copy_a = ta == Trans::no ? 0 : K;
+    if (copy_b + copy_a <= work_size) {
+      const S* bt = B;
+      Index ldbt = ldb;
+      if (copy_b > 0) {
+        for (Index j = 0; j < N; ++j)
+          for (Index k = 0; k < K; ++k) work[j * K + k] = B[k * rbs + j * cbs];
+        bt = work;
+        ldbt = K;
+      }
+      S* arow = work + copy_b;
+      for (Index i = 0; i < M; ++i) {
+        const S* a = A + i * ras;
+        if (copy_a > 0) {
+          for (Index k = 0; k < K; ++k) arow[k] = A[i * ras + k * cas];
+          a = arow;
+        }
+        detail::gemm_dots<S>(1, N, K, a, K, bt, ldbt, C + i * ldc, ldc, accumulate);
+      }
+      return;
+    }
+    // too large to copy: the blocked path below handles it
+  }
+
+  S* packed_b = detail::pack_buffer<S>();
+  alignas(64) S tile[MR * NR];
+  alignas(64) S a_pad[MR * Tile::kc];
+  for (Index jc = 0; jc < N; jc += Tile::nc) {
+    const Index nc = std::min(Tile::nc, N - jc);
+    for (Index pc = 0; pc < K; pc += Tile::kc) {
+      const Index kc = std::min(Tile::kc, K - pc);
+      const bool add = accumulate || pc > 0;
+      detail::pack_b(kc, nc, B + pc * rbs + jc * cbs, rbs, cbs, packed_b);
+      for (Index ir = 0; ir < M; ir += MR) {
+        const Index mr = std::min<Index>(MR, M - ir);
+        const S* a = A + ir * ras + pc * cas;
+        Index a_rs = ras, a_cs = cas;
+        if (mr < MR) {  // last rows: copy into a zero-padded block so the kernel reads no further
+          for (Index k = 0; k < kc; ++k)
+            for (Index i = 0; i < MR; ++i) a_pad[k * MR + i] = i < mr ? a[i * ras + k * cas] : S(0);
+          a = a_pad;
+          a_rs = 1;
+          a_cs = MR;
+        }
+        for (Index jr = 0; jr < nc; jr += NR) {
+          const Index nr = std::min<Index>(NR, nc - jr);
+          S* c = C + ir * ldc + jc + jr;
+          if (mr == MR && nr == NR) {
+            detail::micro_kernel(kc, a, a_rs, a_cs, packed_b + jr * kc, c, ldc, add);
+          } else {
+            detail::micro_kernel(kc, a, a_rs, a_cs, packed_b + jr * kc, tile, NR, false);
+            for (Index i = 0; i < mr; ++i)
+              for (Index j = 0; j < nr; ++j)
+                c[i * ldc + j] = add ? c[i * ldc + j] + tile[i * NR + j] : tile[i * NR + j];
+          }
+        }
+      }
+    }
+  }
+}
+
+}  // namespace odm::kernels

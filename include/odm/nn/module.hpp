@@ -1,0 +1,59 @@
+// The one visitor that names a module's parameters.
+//
+// A layer is a plain struct with `visit(f)`, calling f(name, member) for each parameter (a
+// Param) and each sub-layer (anything with visit). Names join with dots into the paths a
+// PyTorch state_dict uses ("blocks.0.attn.weight"), so one walk serves the optimizer, freezing,
+// initialisation and checkpoints.
+#pragma once
+
+#include <string>
+#include <string_view>
+#include <type_traits>
+#include <vector>
+
+#include "odm/ad/var.hpp"
+
+namespace odm::nn {
+
+using ad::Param;
+
+// A parameter seen through its slot: name, shape, value, gradient and frozen state, whatever
+// compile-time shape its Param has.
+template <class S>
+struct NamedParam {
+  std::string name;
+  ad::Slot<S>* slot;
+  Index size() const { return slot->rows * slot->cols; }
+  bool frozen() const { return slot->mode == ad::GradMode::none; }
+};
+
+template <class T>
+struct is_param : std::false_type {};
+template <class S, Index R, Index C>
+struct is_param<Param<S, R, C>> : std::true_type {};
+
+// Calls f(path, param) for every parameter below module, depth first, in declaration order.
+template <class Module, class F>
+void for_each_param(Module& module, F&& f, const std::string& prefix = {}) {
+  module.visit([&](std::string_view name, auto& member) {
+    using M = std::remove_cvref_t<decltype(member)>;
+    const std::string path = prefix + std::string(name);
+    if constexpr (is_param<M>::value) {
+      f(path, member);
+    } else {
+      for_each_param(member, f, path + ".");
+    }
+  });
+}
+
+// Every parameter below module, as runtime-shaped handles with their dotted names.
+template <class S, class Module>
+std::vector<NamedParam<S>> parameters(Module& module) {
+  std::vector<NamedParam<S>> out;
+  for_each_param(module, [&](const std::string& name, auto& p) {
+    out.push_back({name, p.slot()});
+  });
+  return out;
+}
+
+}  // namespace odm::nn

@@ -1,0 +1,51 @@
+find_package(GTest 1.12 REQUIRED)
+include(GoogleTest)
+
+# One executable per test file, so they compile in parallel and a change rebuilds one.
+function(odm_test name)
+  add_executable(${name} ${name}.cpp)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE ODM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
+  target_link_libraries(${name} PRIVATE odm::odm odm_warnings GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+odm_test(gemm_test)
+odm_test(ad_elementwise_test)
+odm_test(ad_transcendental_test)
+odm_test(ad_matmul_test)
+odm_test(ad_reduce_test)
+odm_test(ad_softmax_test)
+odm_test(ad_layer_norm_test)
+odm_test(ad_shape_test)
+odm_test(ad_losses_test)
+odm_test(ad_graph_test)
+odm_test(ad_no_malloc_test)
+
+# Compile-time shape checks: each case must fail to compile with its message.
+get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+set(ODM_COMPILE_FAIL_CASES
+  "1|elementwise operands have different compile-time shapes"
+  "2|odm::ad::matmul: inner dimensions differ"
+  "3|a temporary Param would die before the graph that uses it"
+  "4|gain and bias must have the input's columns")
+foreach(entry IN LISTS ODM_COMPILE_FAIL_CASES)
+  string(REPLACE "|" ";" parts "${entry}")
+  list(GET parts 0 case)
+  list(GET parts 1 message)
+  add_test(NAME compile_fail.case${case}
+    COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=${case}
+      -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
+      ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/static_shapes.cpp)
+  set_tests_properties(compile_fail.case${case} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
+endforeach()
+add_test(NAME compile_fail.control
+  COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=0
+    -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/static_shapes.cpp)
+
+# A host project builds against odm through find_package and through add_subdirectory.
+add_test(NAME consumer.find_package_and_add_subdirectory
+  COMMAND ${CMAKE_COMMAND} -DODM_SOURCE_DIR=${PROJECT_SOURCE_DIR} -DODM_BINARY_DIR=${PROJECT_BINARY_DIR}
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
+set_tests_properties(consumer.find_package_and_add_subdirectory PROPERTIES TIMEOUT 300)

@@ -1,0 +1,131 @@
+// The graph's life cycle: statement order, shared values, accumulation modes, frozen
+// parameters, dead branches, and the errors it raises for misuse.
+#include "support/test_support.hpp"
+
+namespace odm::ad {
+namespace {
+using test::random_matrix;
+using V = std::vector<Var<double>>;
+
+TEST(Graph, SharedIntermediateGathersEveryConsumer) {
+  // h feeds three statements; its adjoint must be complete before it propagates.
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) {
+        auto h = g.let(tanh(matmul(v[0], v[1])));
+        auto a = g.let(mul(h, h));
+        auto b = g.let(sigmoid(h) * 3.0);
+        return g.let(concat_cols(a + b, h));
+      },
+      (std::vector{input("x", random_matrix(3, 4, 1)), param("W", random_matrix(4, 2, 2))}));
+}
+
+TEST(Graph, ForwardRecomputesFromNewInputs) {
+  Graph<float> g;
+  auto x = g.input(1, 2);
+  auto y = g.let(sum(square(x)));
+  x.assign(Eigen::RowVector2f(1, 2));
+  g.forward();
+  EXPECT_EQ(y.value()(0, 0), 5.0f);
+  x.assign(Eigen::RowVector2f(3, 0));
+  g.forward();
+  EXPECT_EQ(y.value()(0, 0), 9.0f);
+}
+
+TEST(Graph, ParameterGradientsOverwriteUnlessAccumulating) {
+  Graph<double> g;
+  Param<double> w(1, 1);
+  w.value()(0, 0) = 3.0;
+  auto x = g.input(1, 1);
+  x.value()(0, 0) = 2.0;
+  auto y = g.let(sum(mul(w, x)));
+  g.forward();
+  g.backward(y);
+  g.backward(y);
+  EXPECT_EQ(w.grad()(0, 0), 2.0);  // overwritten, as the optimizer expects
+  g.backward(y, BackwardOptions{.accumulate_params = true});
+  EXPECT_EQ(w.grad()(0, 0), 4.0);  // micro-batch accumulation on request
+}
+
+TEST(Graph, FrozenParameterGetsNothingAndCostsNothing) {
+  Graph<double> g;
+  Param<double> a(2, 2), b(2, 2);
+  a.assign(random_matrix(2, 2, 3));
+  b.assign(random_matrix(2, 2, 4));
+  auto y = g.let(sum(matmul(a, b)));
+  b.set_frozen(true);
+  b.grad().setConstant(42.0);
+  g.forward();
+  g.backward(y);
+  EXPECT_TRUE((b.grad().array() == 42.0).all());
+  EXPECT_TRUE(a.grad().allFinite());
+  b.set_frozen(false);  // unfreezing takes effect on the next pass
+  g.backward(y);
+  EXPECT_TRUE(b.grad().isApprox(a.value().transpose() * Eigen::Matrix2d::Ones()));
+}
+
+TEST(Graph, UnreachedParameterHasZeroGradient) {
+  Graph<double> g;
+  Param<double> used(1, 1), unused(1, 1);
+  unused.grad().setConstant(std::nan(""));
+  auto side = g.let(unused * 2.0);  // a statement the loss does not depend on
+  auto loss = g.let(sum(used * 3.0));
+  g.forward();
+  g.backward(loss);
+  EXPECT_EQ(used.grad()(0, 0), 3.0);
+  EXPECT_EQ(unused.grad()(0, 0), 0.0);
+  (void)side;
+}
+
+TEST(Graph, BackwardFromAnEarlierStatement) {
+  Graph<double> g;
+  Param<double> w(1, 3);
+  w.assign(random_matrix(1, 3, 5));
+  auto first = g.let(sum(w));
+  auto second = g.let(first * 10.0);
+  g.forward();
+  g.backward(first);
+  EXPECT_EQ(w.grad(), Eigen::RowVector3d::Ones());
+  (void)second;
+}
+
+TEST(Graph, MisuseIsReported) {
+  Graph<double> g, other;
+  auto x = g.input(2, 2);
+  auto y = g.let(x * 2.0);
+  EXPECT_THROW(g.backward(y), UsageError);  // not 1x1, no seed
+  EXPECT_THROW(g.backward(y, Eigen::MatrixXd::Ones(2, 3)), ShapeError);
+  EXPECT_THROW((void)other.let(y + 1.0), UsageError);  // a Var of another graph
+  auto z = other.let(other.input(1, 1) * 1.0);
+  EXPECT_THROW(g.backward(z), UsageError);
+  EXPECT_THROW(x.assign(Eigen::MatrixXd::Zero(3, 2)), ShapeError);
+  EXPECT_THROW((void)g.input(-1, 2), ShapeError);
+  EXPECT_THROW((void)g.input(1, 1, GradMode::overwrite), UsageError);
+  try {
+    x.assign(Eigen::MatrixXd::Zero(2, 3));
+  } catch (const ShapeError& e) {
+    EXPECT_STREQ(e.what(), "odm::ad::Var: assigned value has the wrong shape (2x2 and 2x3)");
+  }
+}
+
+TEST(Graph, NamedAssignErrorsNameTheValue) {
+  Graph<float> g;
+  auto obs = g.input(4, 17, GradMode::none, "observations");
+  try {
+    obs.assign(Eigen::MatrixXf::Zero(4, 11));
+    FAIL();
+  } catch (const ShapeError& e) {
+    EXPECT_STREQ(e.what(), "observations: assigned value has the wrong shape (4x17 and 4x11)");
+  }
+}
+
+TEST(Graph, NonFiniteValuesPropagateRatherThanHide) {
+  Graph<double> g;
+  auto x = g.input(1, 2);
+  x.assign(Eigen::RowVector2d(std::nan(""), 1.0));
+  auto y = g.let(sum(tanh(x)));
+  g.forward();
+  EXPECT_TRUE(std::isnan(y.value()(0, 0)));
+}
+
+}  // namespace
+}  // namespace odm::ad

@@ -1,0 +1,102 @@
+// matmul with every transposition, lazy and repeated operands, and degenerate shapes.
+#include "support/test_support.hpp"
+
+namespace odm::ad {
+namespace {
+using test::random_matrix;
+using V = std::vector<Var<double>>;
+
+TEST(Matmul, PlainGradient) {
+  ODM_EXPECT_GRADIENTS([](Graph<double>& g, const V& v) { return g.let(matmul(v[0], v[1])); },
+                       (std::vector{input("a", random_matrix(5, 4, 1)),
+                                    param("b", random_matrix(4, 3, 2))}));
+}
+
+TEST(Matmul, TransposedRightOperand) {
+  // The Linear layer's x W^T.
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(matmul(v[0], transpose(v[1]))); },
+      (std::vector{input("x", random_matrix(6, 4, 3)), param("W", random_matrix(3, 4, 4))}));
+}
+
+TEST(Matmul, TransposedLeftOperand) {
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(matmul(transpose(v[0]), v[1])); },
+      (std::vector{param("a", random_matrix(4, 5, 5)), input("b", random_matrix(4, 3, 6))}));
+}
+
+TEST(Matmul, BothTransposed) {
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(matmul(transpose(v[0]), transpose(v[1]))); },
+      (std::vector{param("a", random_matrix(4, 5, 7)), input("b", random_matrix(3, 4, 8))}));
+}
+
+TEST(Matmul, LazyOperandsAreMaterialised) {
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(tanh(matmul(relu(v[0]) + v[2], v[1]))); },
+      (std::vector{param("a", test::away_from(random_matrix(3, 4, 9), {0.0})),
+                   param("b", random_matrix(4, 2, 10)), input("c", random_matrix(3, 4, 11))}));
+}
+
+TEST(Matmul, SameOperandBothSides) {
+  // Gram matrix x x^T: one slot receives both adjoints.
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(matmul(v[0], transpose(v[0]))); },
+      std::vector{param("x", random_matrix(4, 3, 12))});
+}
+
+TEST(Matmul, ConstantOperandGetsNoGradient) {
+  ODM_EXPECT_GRADIENTS([](Graph<double>& g, const V& v) { return g.let(matmul(v[0], v[1])); },
+                       (std::vector{constant("data", random_matrix(7, 4, 13)),
+                                    param("W", random_matrix(4, 4, 14))}));
+}
+
+TEST(Matmul, BatchOneAndOneByOne) {
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(matmul(v[0], transpose(v[1]))); },
+      (std::vector{input("x", random_matrix(1, 9, 15)), param("W", random_matrix(17, 9, 16))}));
+  ODM_EXPECT_GRADIENTS([](Graph<double>& g, const V& v) { return g.let(matmul(v[0], v[1])); },
+                       (std::vector{input("a", random_matrix(1, 1, 17)),
+                                    param("b", random_matrix(1, 1, 18))}));
+}
+
+TEST(Matmul, EmptyInnerDimensionGivesZeros) {
+  Graph<double> g;
+  auto a = g.input(3, 0), b = g.input(0, 2);
+  auto c = g.let(matmul(a, b));
+  c.value().setConstant(std::nan(""));
+  g.forward();
+  EXPECT_EQ(c.value(), Eigen::MatrixXd::Zero(3, 2));
+  ODM_EXPECT_GRADIENTS([](Graph<double>& gg, const V& v) { return gg.let(matmul(v[0], v[1])); },
+                       (std::vector{input("a", Eigen::MatrixXd(0, 4)),
+                                    param("b", random_matrix(4, 2, 19))}));
+}
+
+TEST(Matmul, ValuesAgreeWithEigenAtOdmShapes) {
+  Graph<float> g;
+  auto x = g.input(1280, 128);
+  Param<float> w(128, 128);
+  x.assign(random_matrix(1280, 128, 20).cast<float>());
+  w.assign(random_matrix(128, 128, 21).cast<float>());
+  auto y = g.let(matmul(x, transpose(w)));
+  g.forward();
+  const Eigen::MatrixXf ref = x.value() * w.value().transpose();
+  EXPECT_LT((y.value() - ref).cwiseAbs().maxCoeff(), 1e-4f);
+}
+
+TEST(Matmul, InnerDimensionMismatch) {
+  Graph<double> g;
+  auto a = g.input(3, 4), b = g.input(5, 2);
+  try {
+    (void)matmul(a, b);
+    FAIL();
+  } catch (const ShapeError& e) {
+    EXPECT_NE(std::string(e.what()).find("odm::ad::matmul: inner dimensions differ"),
+              std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("3x4 and 5x2"), std::string::npos) << e.what();
+  }
+  EXPECT_NO_THROW((void)matmul(a, transpose(g.input(2, 4))));
+}
+
+}  // namespace
+}  // namespace odm::ad

@@ -1,0 +1,204 @@
+// A steady-state training step allocates nothing: every value, adjoint and scratch buffer was
+// bound when the graph was built. Checked three ways at once: Eigen's EIGEN_RUNTIME_NO_MALLOC,
+// a counting operator new, and (outside sanitizer builds) a counting malloc that every library
+// in the process goes through.
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <vector>
+
+namespace {
+std::atomic<long> g_eigen_refusals{0};
+}
+#define EIGEN_RUNTIME_NO_MALLOC
+// Eigen reports a forbidden allocation through eigen_assert, which NDEBUG would silence.
+#define eigen_assert(x)                    \
+  do {                                     \
+    if (!(x)) ++::g_eigen_refusals;        \
+  } while (false)
+
+#include "support/test_support.hpp"
+
+namespace {
+std::atomic<bool> g_counting{false};
+std::atomic<long> g_allocations{0};
+void count() {
+  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
+}
+}  // namespace
+
+// These replacements pair with each other (malloc/free), which GCC's heuristic cannot see.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+void* operator new(std::size_t n) {
+  count();
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t n, std::align_val_t a) {
+  count();
+  if (void* p = std::aligned_alloc(static_cast<std::size_t>(a),
+                                   (n + static_cast<std::size_t>(a) - 1) /
+                                       static_cast<std::size_t>(a) * static_cast<std::size_t>(a)))
+    return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+#if !defined(__SANITIZE_ADDRESS__)
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void* __libc_memalign(std::size_t, std::size_t);
+void* malloc(std::size_t n) {
+  count();
+  return __libc_malloc(n);
+}
+void* calloc(std::size_t n, std::size_t m) {
+  count();
+  return __libc_calloc(n, m);
+}
+void* realloc(void* p, std::size_t n) {
+  count();
+  return __libc_realloc(p, n);
+}
+void* aligned_alloc(std::size_t a, std::size_t n) {
+  count();
+  return __libc_memalign(a, n);
+}
+int posix_memalign(void** out, std::size_t a, std::size_t n) {
+  count();
+  *out = __libc_memalign(a, n);
+  return *out ? 0 : 12;  // ENOMEM
+}
+}
+#endif
+
+namespace odm::ad {
+namespace {
+
+struct Window {
+  Window() {
+    g_allocations = 0;
+    g_eigen_refusals = 0;
+    Eigen::internal::set_is_malloc_allowed(false);
+    g_counting = true;
+  }
+  ~Window() {
+    g_counting = false;
+    Eigen::internal::set_is_malloc_allowed(true);
+  }
+};
+
+TEST(NoMalloc, TheCountersSeeAllocations) {
+  // Without this the other tests could pass by counting nothing.
+  long counted = 0, refused = 0;
+  {
+    Window w;
+    std::vector<int>* v = new std::vector<int>(100);
+    delete v;
+    Eigen::MatrixXf m(64, 64);  // Eigen heap allocation while forbidden
+    (void)m;
+    counted = g_allocations;
+    refused = g_eigen_refusals;
+  }
+  EXPECT_GE(counted, 2);
+  EXPECT_GE(refused, 1);
+}
+
+template <class S>
+void mlp_steady_state() {
+  using Mat = Eigen::Matrix<S, Dynamic, Dynamic, Eigen::RowMajor>;
+  const Index batch = 64, in = 16, hidden = 128, out = 4;
+  Param<S> w1(hidden, in), b1(1, hidden), gain(1, hidden), bias(1, hidden), w2(out, hidden),
+      b2(1, out);
+  w1.assign(test::random_matrix(hidden, in, 1).cast<S>() * S(0.25));
+  w2.assign(test::random_matrix(out, hidden, 2).cast<S>() * S(0.1));
+  gain.value().setOnes();
+  std::vector<Param<S>*> params{&w1, &b1, &gain, &bias, &w2, &b2};
+
+  Graph<S> g;
+  auto x = g.input(batch, in);
+  auto y = g.input(batch, out);
+  auto h = g.let(relu(layer_norm(matmul(x, transpose(w1)) + broadcast_rows(b1, batch), gain, bias)));
+  auto pred = g.let(matmul(h, transpose(w2)) + broadcast_rows(b2, batch));
+  auto loss = g.let(mse(pred, y));
+
+  const Mat xs = test::random_matrix(batch, in, 3).cast<S>();
+  const Mat ys = (xs.leftCols(out).array() * S(2)).sin().matrix();
+  auto step = [&] {
+    x.value() = xs;
+    y.value() = ys;
+    g.forward();
+    g.backward(loss);
+    for (Param<S>* p : params) p->value() -= S(0.05) * p->grad();
+  };
+  step();  // warm-up: the GEMM pack buffer of this thread is created here
+  const S first = loss.value()(0, 0);
+  long allocations = 0, refusals = 0;
+  {
+    Window w;
+    for (int i = 0; i < 20; ++i) step();
+    allocations = g_allocations;
+    refusals = g_eigen_refusals;
+  }
+  EXPECT_EQ(allocations, 0);
+  EXPECT_EQ(refusals, 0);
+  EXPECT_LT(loss.value()(0, 0), first);  // the steps did real work
+}
+
+TEST(NoMalloc, MlpWithLayerNormFloat) { mlp_steady_state<float>(); }
+TEST(NoMalloc, MlpWithLayerNormDouble) { mlp_steady_state<double>(); }
+
+TEST(NoMalloc, EveryOpInSteadyState) {
+  const Index n = 12, a = 4;
+  Graph<float> g;
+  Param<float> table(10, 8), w(a, 8), ls(1, a), gain(1, 8), bias(1, 8);
+  table.assign(test::random_matrix(10, 8, 4).cast<float>());
+  w.assign(test::random_matrix(a, 8, 5).cast<float>());
+  gain.value().setOnes();
+  Indices idx = g.indices(n);
+  for (Index i = 0; i < n; ++i) idx.values()(i) = (i * 7) % 10;
+  Mask causal = g.mask(3, 3), keep = g.mask(n, a);
+  causal.values() << true, false, false, true, true, false, true, true, true;
+  keep.values().col(3).setConstant(false);
+  auto act = g.input(n, a);
+  act.value().setRandom();
+
+  auto e = g.let(layer_norm(gather_rows(table, idx), gain, bias));
+  auto tok = g.let(merge_rows(e, 3));                                   // 4 x 24
+  auto back = g.let(split_rows(tok, 3));                                // 12 x 8
+  auto att = g.let(softmax(slice_cols(matmul(back, transpose(back)), 0, 3), causal));
+  auto lsm = g.let(log_softmax(concat_cols(att, slice_cols(back, 0, 2))));
+  auto mu = g.let(tanh(matmul(back, transpose(w))) +
+                  slice_cols(sigmoid(exp(log(square(lsm) + 1.0f))), 0, a) * 0.1f);
+  auto lp = g.let(gaussian_log_prob(mu, ls, act, keep));
+  auto kl = g.let(gaussian_kl(mu, ls, act, ls, keep));
+  auto ent = g.let(gaussian_entropy(ls, keep));
+  auto clipped = g.let(min(mul(exp(lp), broadcast_cols(rowwise_mean(kl), 1)),
+                           clamp(exp(lp), 0.8f, 1.2f)));
+  auto loss = g.let(mean(clipped) - mean(ent) * 0.01f + sum(colwise_mean(max(lsm, -lsm))) +
+                    masked_mse(mu, act, keep) + sum(concat_rows(relu(lp), kl - 1.0f)) / 100.0f);
+  auto step = [&] {
+    g.forward();
+    g.backward(loss);
+  };
+  step();
+  long allocations = 0, refusals = 0;
+  {
+    Window wdw;
+    for (int i = 0; i < 5; ++i) step();
+    allocations = g_allocations;
+    refusals = g_eigen_refusals;
+  }
+  EXPECT_EQ(allocations, 0);
+  EXPECT_EQ(refusals, 0);
+  EXPECT_TRUE(table.grad().allFinite());
+  EXPECT_TRUE(std::isfinite(loss.value()(0, 0)));
+}
+
+}  // namespace
+}  // namespace odm::ad

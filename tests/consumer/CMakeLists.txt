@@ -1,0 +1,17 @@
+# A host project using odm, configured either with find_package (ODM_CONSUME=package) or with
+# add_subdirectory on odm's source tree (ODM_CONSUME=subdirectory). tests/consumer/run.cmake
+# drives both.
+cmake_minimum_required(VERSION 3.25)
+project(odm_consumer LANGUAGES CXX)
+
+if(ODM_CONSUME STREQUAL "subdirectory")
+  add_subdirectory(${ODM_SOURCE_DIR} odm)
+  if(TARGET ad_elementwise_test OR TARGET fit_function)
+    message(FATAL_ERROR "odm built its tests or examples as a subproject")
+  endif()
+else()
+  find_package(odm 0.1 REQUIRED CONFIG)
+endif()
+
+add_executable(consumer main.cpp)
+target_link_libraries(consumer PRIVATE odm::odm)
