@@ -21,6 +21,9 @@ odm_test(ad_shape_test)
 odm_test(ad_losses_test)
 odm_test(ad_graph_test)
 odm_test(ad_no_malloc_test)
+odm_test(ad_custom_node_test)
+odm_test(nn_test)
+odm_test(optim_test)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)

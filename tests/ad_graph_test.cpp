@@ -121,7 +121,7 @@ TEST(Graph, NamedAssignErrorsNameTheValue) {
 TEST(Graph, NonFiniteValuesPropagateRatherThanHide) {
   Graph<double> g;
   auto x = g.input(1, 2);
-  x.assign(Eigen::RowVector2d(std::nan(""), 1.0));
+  x.assign((Eigen::RowVectorXd(2) << std::nan(""), 1.0).finished());
   auto y = g.let(sum(tanh(x)));
   g.forward();
   EXPECT_TRUE(std::isnan(y.value()(0, 0)));

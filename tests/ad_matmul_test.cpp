@@ -100,3 +100,36 @@ TEST(Matmul, InnerDimensionMismatch) {
 
 }  // namespace
 }  // namespace odm::ad
+
+namespace odm::ad {
+namespace {
+
+TEST(Linear, FusedAffineGradients) {
+  ODM_EXPECT_GRADIENTS(
+      [](Graph<double>& g, const V& v) { return g.let(linear(v[0], v[1], v[2])); },
+      (std::vector{input("x", random_matrix(5, 4, 30)), param("W", random_matrix(3, 4, 31)),
+                   param("b", random_matrix(1, 3, 32))}));
+  ODM_EXPECT_GRADIENTS(  // lazy input, constant weight, batch 1
+      [](Graph<double>& g, const V& v) { return g.let(linear(tanh(v[0]) * 2.0, v[1], v[2])); },
+      (std::vector{param("x", random_matrix(1, 6, 33)), constant("W", random_matrix(7, 6, 34)),
+                   param("b", random_matrix(1, 7, 35))}));
+}
+
+TEST(Linear, EqualsMatmulPlusBroadcastAndChecksShapes) {
+  Graph<double> g;
+  auto x = g.input(4, 3);
+  Param<double> w(2, 3), b(1, 2);
+  x.assign(random_matrix(4, 3, 36));
+  w.assign(random_matrix(2, 3, 37));
+  b.assign(random_matrix(1, 2, 38));
+  auto fused = g.let(linear(x, w, b));
+  auto plain = g.let(matmul(x, transpose(w)) + broadcast_rows(b, 4));
+  g.forward();
+  EXPECT_LT((fused.value() - plain.value()).cwiseAbs().maxCoeff(), 1e-14);
+  Param<double> wrong_w(2, 4), wrong_b(1, 3);
+  EXPECT_THROW((void)linear(x, wrong_w, b), ShapeError);
+  EXPECT_THROW((void)linear(x, w, wrong_b), ShapeError);
+}
+
+}  // namespace
+}  // namespace odm::ad

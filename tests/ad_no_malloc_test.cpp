@@ -175,7 +175,8 @@ TEST(NoMalloc, EveryOpInSteadyState) {
   auto lsm = g.let(log_softmax(concat_cols(att, slice_cols(back, 0, 2))));
   auto mu = g.let(tanh(matmul(back, transpose(w))) +
                   slice_cols(sigmoid(exp(log(square(lsm) + 1.0f))), 0, a) * 0.1f);
-  auto lp = g.let(gaussian_log_prob(mu, ls, act, keep));
+  Param<float> wl(a, a), bl(1, a);
+  auto lp = g.let(gaussian_log_prob(linear(mu, wl, bl), ls, act, keep));
   auto kl = g.let(gaussian_kl(mu, ls, act, ls, keep));
   auto ent = g.let(gaussian_entropy(ls, keep));
   auto clipped = g.let(min(mul(exp(lp), broadcast_cols(rowwise_mean(kl), 1)),

@@ -2,12 +2,14 @@
 #pragma once
 
 #include "odm/ad/expression.hpp"
+#include "odm/ad/functors.hpp"
 #include "odm/ad/graph.hpp"
 #include "odm/ad/ops/broadcast.hpp"
 #include "odm/ad/ops/elementwise.hpp"
 #include "odm/ad/ops/gather.hpp"
 #include "odm/ad/ops/gaussian.hpp"
 #include "odm/ad/ops/layer_norm.hpp"
+#include "odm/ad/ops/linear.hpp"
 #include "odm/ad/ops/matmul.hpp"
 #include "odm/ad/ops/mse.hpp"
 #include "odm/ad/ops/reduce.hpp"

@@ -63,8 +63,11 @@ double max_abs(const M& m) {
 }
 }  // namespace detail
 
+// leaves: inputs and parameters the checker creates. external: parameters owned elsewhere (a
+// layer's, through nn::parameters), checked like the created ones.
 inline GradientCheckReport check_gradients(const GraphBuilder& build,
-                                           const std::vector<LeafSpec>& leaves,
+                                           const std::vector<LeafSpec>& leaf_specs,
+                                           const std::vector<Slot<double>*>& external = {},
                                            GradientCheckOptions options = {}) {
   using Mat = Eigen::Matrix<double, Dynamic, Dynamic, Eigen::RowMajor>;
   GradientCheckReport report;
@@ -76,9 +79,9 @@ inline GradientCheckReport check_gradients(const GraphBuilder& build,
 
   Graph<double> g;
   std::vector<Param<double>> params;
-  params.reserve(leaves.size());
+  params.reserve(leaf_specs.size());
   std::vector<Var<double>> vars;
-  for (const LeafSpec& l : leaves) {
+  for (const LeafSpec& l : leaf_specs) {
     if (l.kind == LeafKind::param) {
       params.emplace_back(l.value.rows(), l.value.cols(), l.name);
       params.back().assign(l.value);
@@ -91,6 +94,16 @@ inline GradientCheckReport check_gradients(const GraphBuilder& build,
     }
   }
   const Var<double> out = build(g, vars);
+  // External parameters join the list after the builder's leaves (the builder never sees them).
+  std::vector<LeafSpec> leaves = leaf_specs;
+  for (Slot<double>* s : external) {
+    leaves.push_back({s->name.empty() ? "external" : s->name,
+                      Eigen::MatrixXd(Eigen::Map<const Eigen::Matrix<double, Dynamic, Dynamic,
+                                                                     Eigen::RowMajor>>(
+                          s->value, s->rows, s->cols)),
+                      LeafKind::param});
+    vars.emplace_back(s);
+  }
 
   std::mt19937_64 rng(options.seed);
   std::uniform_real_distribution<double> uni(-1.0, 1.0);

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstring>
 #include <memory>
 #include <new>
 
@@ -43,18 +44,26 @@ inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
                          const S* __restrict b, S* c, Index ldc, bool accumulate) {
   using V = Simd<S>;
   constexpr int MR = GemmTile<S>::mr, NR = GemmTile<S>::nr, NV = NR / V::lanes;
+  // The tile must live in registers: unroll the register loops fully, at any -O level.
   typename V::Packet acc[MR][NV];
+#pragma GCC unroll 16
   for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
     for (int j = 0; j < NV; ++j) acc[i][j] = V::zero();
   for (Index k = 0; k < kc; ++k) {
     typename V::Packet bv[NV];
+#pragma GCC unroll 4
     for (int j = 0; j < NV; ++j) bv[j] = V::load(b + k * NR + j * V::lanes);
+#pragma GCC unroll 16
     for (int i = 0; i < MR; ++i) {
       const auto av = V::set1(a[i * ras + k * cas]);
+#pragma GCC unroll 4
       for (int j = 0; j < NV; ++j) acc[i][j] = V::fma(av, bv[j], acc[i][j]);
     }
   }
+#pragma GCC unroll 16
   for (int i = 0; i < MR; ++i)
+#pragma GCC unroll 4
     for (int j = 0; j < NV; ++j) {
       S* p = c + i * ldc + j * V::lanes;
       V::store(p, accumulate ? V::add(V::load(p), acc[i][j]) : acc[i][j]);
@@ -68,12 +77,10 @@ inline void pack_b(Index kc, Index nc, const S* B, Index rbs, Index cbs, S* dst)
   for (Index jr = 0; jr < nc; jr += NR) {
     const Index nr = std::min<Index>(NR, nc - jr);
     S* panel = dst + jr * kc;
-    if (cbs == 1) {
+    if (cbs == 1) {  // rows of B are contiguous: copy them (memcpy is vectorized at any -O)
       for (Index k = 0; k < kc; ++k) {
-        const S* src = B + k * rbs + jr;
-        Index j = 0;
-        for (; j < nr; ++j) panel[k * NR + j] = src[j];
-        for (; j < NR; ++j) panel[k * NR + j] = S(0);
+        std::memcpy(panel + k * NR, B + k * rbs + jr, sizeof(S) * std::size_t(nr));
+        std::fill(panel + k * NR + nr, panel + (k + 1) * NR, S(0));
       }
     } else {  // columns of B are rows in memory: read each sequentially
       for (Index j = 0; j < NR; ++j) {

@@ -6,6 +6,7 @@
 
 #include "odm/ad/ops/layer_norm.hpp"
 #include "odm/nn/init.hpp"
+#include "odm/nn/module.hpp"
 
 namespace odm::nn {
 

@@ -7,10 +7,9 @@
 #include <random>
 #include <utility>
 
-#include "odm/ad/ops/broadcast.hpp"
-#include "odm/ad/ops/elementwise.hpp"
-#include "odm/ad/ops/matmul.hpp"
+#include "odm/ad/ops/linear.hpp"
 #include "odm/nn/init.hpp"
+#include "odm/nn/module.hpp"
 
 namespace odm::nn {
 
@@ -36,9 +35,7 @@ struct Linear {
 
   template <ad::Operand X>
   auto operator()(X&& x) const {
-    auto e = ad::to_expr(std::forward<X>(x));
-    const Index rows = e.rows();
-    return ad::matmul(std::move(e), ad::transpose(weight)) + ad::broadcast_rows(bias, rows);
+    return ad::linear(std::forward<X>(x), weight, bias);
   }
 
   template <class F>

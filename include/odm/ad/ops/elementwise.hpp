@@ -9,6 +9,7 @@
 
 #include <utility>
 
+#include "odm/ad/functors.hpp"
 #include "odm/ad/graph.hpp"
 
 namespace odm::ad {
@@ -91,12 +92,11 @@ struct MinOp {
   static auto value(const auto& a, const auto& b) { return a.min(b); }
   template <class G, class A, class B>
   static auto grad_a(const G& g, const A& a, const B& b) {
-    using S = typename G::Scalar;
-    return (a < b).select(g, (a == b).select(S(0.5) * g, S(0)));
+    return g.binaryExpr(a - b, fn::smaller_share<typename G::Scalar>());
   }
   template <class G, class A, class B>
   static auto grad_b(const G& g, const A& a, const B& b) {
-    return grad_a(g, b, a);
+    return g.binaryExpr(b - a, fn::smaller_share<typename G::Scalar>());
   }
 };
 struct MaxOp {
@@ -104,12 +104,11 @@ struct MaxOp {
   static auto value(const auto& a, const auto& b) { return a.max(b); }
   template <class G, class A, class B>
   static auto grad_a(const G& g, const A& a, const B& b) {
-    using S = typename G::Scalar;
-    return (a > b).select(g, (a == b).select(S(0.5) * g, S(0)));
+    return g.binaryExpr(b - a, fn::smaller_share<typename G::Scalar>());
   }
   template <class G, class A, class B>
   static auto grad_b(const G& g, const A& a, const B& b) {
-    return grad_a(g, b, a);
+    return g.binaryExpr(a - b, fn::smaller_share<typename G::Scalar>());
   }
 };
 
@@ -128,7 +127,7 @@ struct ShiftOp {
 template <class S>
 struct ReluOp {
   auto value(const auto& a) const { return a.max(S(0)); }
-  auto grad(const auto& g, const auto& a) const { return (a > S(0)).select(g, S(0)); }
+  auto grad(const auto& g, const auto& a) const { return g.binaryExpr(a, fn::where_positive<S>()); }
 };
 template <class S>
 struct SquareOp {
@@ -139,7 +138,9 @@ template <class S>
 struct ClampOp {
   S lo, hi;
   auto value(const auto& a) const { return a.max(lo).min(hi); }
-  auto grad(const auto& g, const auto& a) const { return ((a >= lo) && (a <= hi)).select(g, S(0)); }
+  auto grad(const auto& g, const auto& a) const {
+    return g.binaryExpr(a, fn::where_between<S>{lo, hi});
+  }
 };
 }  // namespace ops
 

@@ -19,6 +19,7 @@
 #include <optional>
 #include <utility>
 
+#include "odm/ad/functors.hpp"
 #include "odm/ad/graph.hpp"
 
 namespace odm::ad {
@@ -86,6 +87,12 @@ class KeepRow {
   }
   const std::optional<Mask>& mask() const { return mask_; }
 
+  // e with the masked dimensions of row i set to 0 (a selection: NaN there does not leak).
+  template <class E>
+  auto kept(Index i, const E& e) const {
+    return e.binaryExpr((*this)(i), fn::where_positive<S>());
+  }
+
  private:
   std::optional<Mask> mask_;
   S* data_ = nullptr;
@@ -126,7 +133,7 @@ class GaussianLogProb : public StoredNode<GaussianLogProb<M, L, X>, typename M::
     for (Index i = 0; i < rows(); ++i) {
       const auto s = detail::row_of(ls, i);
       const auto z = (x.row(i) - mu.row(i)) * (-s).exp();
-      y(i, 0) = (keep_(i) * (Scalar(-0.5) * z.square() - s - half_log_2pi)).sum();
+      y(i, 0) = keep_.kept(i, Scalar(-0.5) * z.square() - s - half_log_2pi).sum();
     }
   }
   void propagate() {
@@ -141,10 +148,10 @@ class GaussianLogProb : public StoredNode<GaussianLogProb<M, L, X>, typename M::
     for (Index i = 0; i < rows(); ++i) {
       const auto inv_sigma = (-detail::row_of(ls, i)).exp();
       const auto z = (x.row(i) - mu.row(i)) * inv_sigma;
-      const auto k = keep_(i) * g(i, 0);
-      if (dmu) dmu->put(i, k * z * inv_sigma);
-      if (dx) dx->put(i, -k * z * inv_sigma);
-      if (dls) dls->put(i, k * (z.square() - Scalar(1)));
+      const Scalar gi = g(i, 0);
+      if (dmu) dmu->put(i, keep_.kept(i, gi * z * inv_sigma));
+      if (dx) dx->put(i, keep_.kept(i, -gi * z * inv_sigma));
+      if (dls) dls->put(i, keep_.kept(i, gi * (z.square() - Scalar(1))));
     }
     if (dmu) mu_.propagate();
     if (dls) ls_.propagate();
@@ -181,7 +188,7 @@ class GaussianEntropy : public StoredNode<GaussianEntropy<L>, typename L::Scalar
     auto y = this->out();
     const Scalar c = Scalar(0.5 * (1 + std::log(2 * std::numbers::pi)));
     for (Index i = 0; i < rows(); ++i) {
-      y(i, 0) = (keep_(i) * (detail::row_of(ls, i) + c)).sum();
+      y(i, 0) = keep_.kept(i, detail::row_of(ls, i) + c).sum();
     }
   }
   void propagate() {
@@ -234,7 +241,7 @@ class GaussianKl : public StoredNode<GaussianKl<M1, L1, M2, L2>, typename M1::Sc
       const auto kl = s2 - s1 + ((Scalar(2) * s1).exp() + d.square()) * (Scalar(-2) * s2).exp() *
                                     Scalar(0.5) -
                       Scalar(0.5);
-      y(i, 0) = (keep_(i) * kl).sum();
+      y(i, 0) = keep_.kept(i, kl).sum();
     }
   }
   void propagate() {
@@ -251,11 +258,11 @@ class GaussianKl : public StoredNode<GaussianKl<M1, L1, M2, L2>, typename M1::Sc
       const auto d = mu1.row(i) - mu2.row(i);
       const auto inv_v2 = (Scalar(-2) * s2).exp();
       const auto v1 = (Scalar(2) * s1).exp();
-      const auto k = keep_(i) * g(i, 0);
-      if (dmu1) dmu1->put(i, k * d * inv_v2);
-      if (dmu2) dmu2->put(i, -k * d * inv_v2);
-      if (dls1) dls1->put(i, k * (v1 * inv_v2 - Scalar(1)));
-      if (dls2) dls2->put(i, k * (Scalar(1) - (v1 + d.square()) * inv_v2));
+      const Scalar gi = g(i, 0);
+      if (dmu1) dmu1->put(i, keep_.kept(i, gi * d * inv_v2));
+      if (dmu2) dmu2->put(i, keep_.kept(i, -gi * d * inv_v2));
+      if (dls1) dls1->put(i, keep_.kept(i, gi * (v1 * inv_v2 - Scalar(1))));
+      if (dls2) dls2->put(i, keep_.kept(i, gi * (Scalar(1) - (v1 + d.square()) * inv_v2)));
     }
     if (dmu1) mu1_.propagate();
     if (dls1) ls1_.propagate();

@@ -9,6 +9,7 @@
 #include <optional>
 #include <utility>
 
+#include "odm/ad/functors.hpp"
 #include "odm/ad/graph.hpp"
 
 namespace odm::ad {
@@ -33,14 +34,22 @@ class MaskedMse : public StoredNode<MaskedMse<P, T>, typename P::Scalar>,
   }
   Index rows() const { return 1; }
   Index cols() const { return 1; }
+  void bind_scratch(Graph<Scalar>& g) {
+    if (keep_) weight_ = g.scratch(keep_->rows() * keep_->cols());
+  }
 
   void compute() {
     const auto d = this->a_.value() - this->b_.value();
     Scalar total;
-    if (keep_) {
-      const auto keep = keep_->values();
-      count_ = keep.count();
-      total = keep.select(d.square(), Scalar(0)).sum();
+    if (keep_) {  // the mask as 0/1 weights, for vectorized selection
+      const Index n = keep_->rows() * keep_->cols();
+      count_ = 0;
+      for (Index i = 0; i < n; ++i) {
+        const bool k = keep_->data()[i];
+        weight_[i] = k ? Scalar(1) : Scalar(0);
+        count_ += k;
+      }
+      total = d.square().binaryExpr(weights(), fn::where_positive<Scalar>()).sum();
     } else {
       count_ = this->a_.rows() * this->a_.cols();
       total = d.square().sum();
@@ -51,9 +60,9 @@ class MaskedMse : public StoredNode<MaskedMse<P, T>, typename P::Scalar>,
     const Scalar scale = count_ > 0 ? Scalar(2) * this->out_grad()(0, 0) / Scalar(count_) : Scalar(0);
     const auto d = this->a_.value() - this->b_.value();
     if (keep_) {
-      const auto keep = keep_->values();
-      if (this->a_.requires_grad()) this->a_.backward(keep.select(d * scale, Scalar(0)));
-      if (this->b_.requires_grad()) this->b_.backward(keep.select(d * (-scale), Scalar(0)));
+      const fn::where_positive<Scalar> kept;
+      if (this->a_.requires_grad()) this->a_.backward((d * scale).binaryExpr(weights(), kept));
+      if (this->b_.requires_grad()) this->b_.backward((d * (-scale)).binaryExpr(weights(), kept));
     } else {
       if (this->a_.requires_grad()) this->a_.backward(d * scale);
       if (this->b_.requires_grad()) this->b_.backward(d * (-scale));
@@ -61,7 +70,11 @@ class MaskedMse : public StoredNode<MaskedMse<P, T>, typename P::Scalar>,
   }
 
  private:
+  ConstArrayMap<Scalar, P::RowsAtCompileTime, P::ColsAtCompileTime> weights() const {
+    return {weight_, keep_->rows(), keep_->cols()};
+  }
   std::optional<Mask> keep_;
+  Scalar* weight_ = nullptr;
   Index count_ = 0;
 };
 

@@ -16,6 +16,7 @@
 #include <optional>
 #include <utility>
 
+#include "odm/ad/functors.hpp"
 #include "odm/ad/graph.hpp"
 
 namespace odm::ad {
@@ -40,7 +41,7 @@ class Softmax : public StoredNode<Softmax<A, Log>, typename A::Scalar>, public U
 
   void bind_scratch(Graph<Scalar>& g) {
     row_dot_ = g.scratch(rows());
-    if constexpr (Log) kept_ = g.template scratch<bool>(rows() * cols());
+    if constexpr (Log) kept_ = g.scratch(rows() * cols());
   }
 
   void compute() {
@@ -56,9 +57,9 @@ class Softmax : public StoredNode<Softmax<A, Log>, typename A::Scalar>, public U
           if (!m[j]) row(j) = ninf;
       }
       const Scalar mx = n > 0 ? row.maxCoeff() : ninf;
-      if (Log) {
-        bool* kept = kept_ + i * n;
-        for (Index j = 0; j < n; ++j) kept[j] = row(j) != ninf;
+      if (Log) {  // 1 for kept entries, 0 for masked: the backward's vectorized selection
+        Scalar* kept = kept_ + i * n;
+        for (Index j = 0; j < n; ++j) kept[j] = row(j) != ninf ? Scalar(1) : Scalar(0);
       }
       if (mx == ninf) {  // every entry masked
         row.setZero();
@@ -66,7 +67,8 @@ class Softmax : public StoredNode<Softmax<A, Log>, typename A::Scalar>, public U
       }
       if constexpr (Log) {
         const Scalar lse = std::log((row - mx).exp().sum());
-        row = (row == ninf).select(Scalar(0), row - (mx + lse));
+        const ConstArrayMap<Scalar, 1, Dynamic> kept(kept_ + i * n, 1, n);
+        row = (row - (mx + lse)).binaryExpr(kept, fn::where_positive<Scalar>());
       } else {
         row = (row - mx).exp();
         row *= Scalar(1) / row.sum();
@@ -80,9 +82,10 @@ class Softmax : public StoredNode<Softmax<A, Log>, typename A::Scalar>, public U
     const auto g = this->out_grad();
     ArrayMap<Scalar, Dynamic, 1> dot(row_dot_, rows(), 1);
     if constexpr (Log) {
-      const ConstArrayMap<bool> kept(kept_, rows(), cols());
-      dot = kept.select(g, Scalar(0)).rowwise().sum();
-      this->a_.backward(kept.select(g - y.exp() * dot.replicate(1, cols()), Scalar(0)));
+      const ConstArrayMap<Scalar, RowsAtCompileTime, ColsAtCompileTime> kept(kept_, rows(), cols());
+      const fn::where_positive<Scalar> where_kept;
+      dot = g.binaryExpr(kept, where_kept).rowwise().sum();
+      this->a_.backward((g - y.exp() * dot.replicate(1, cols())).binaryExpr(kept, where_kept));
     } else {
       dot = (g * y).rowwise().sum();
       this->a_.backward(y * (g - dot.replicate(1, cols())));
@@ -92,7 +95,7 @@ class Softmax : public StoredNode<Softmax<A, Log>, typename A::Scalar>, public U
  private:
   std::optional<Mask> mask_;
   Scalar* row_dot_ = nullptr;
-  bool* kept_ = nullptr;
+  Scalar* kept_ = nullptr;
 };
 
 template <Operand A>

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Builds the benchmarks (release preset) and compares odm with PyTorch on this machine, in one
+# run. Needs Debian's python3-torch and OpenBLAS selected as libblas.so.3 (libopenblas0-pthread).
+#   bash benchmarks/run_compare.sh [--update-doc docs/benchmarks.md]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cmake --preset release -DODM_BUILD_BENCHMARKS=ON >/dev/null
+cmake --build build/release --target bench_ad bench_gemm -j"$(nproc)"
+# The environment pins OpenBLAS to its AVX2 kernels (OPENBLAS_CORETYPE); unpinned here only, so
+# PyTorch gets its best BLAS. One BLAS thread, as odm uses one.
+exec env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 \
+  /usr/bin/python3 benchmarks/compare_torch.py build/release/benchmarks/bench_ad "$@"
