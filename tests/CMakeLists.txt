@@ -52,3 +52,8 @@ add_test(NAME consumer.find_package_and_add_subdirectory
   COMMAND ${CMAKE_COMMAND} -DODM_SOURCE_DIR=${PROJECT_SOURCE_DIR} -DODM_BINARY_DIR=${PROJECT_BINARY_DIR}
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake)
 set_tests_properties(consumer.find_package_and_add_subdirectory PROPERTIES TIMEOUT 300)
+
+# The golden files are PyTorch's numbers: regenerate them and compare (skipped without torch).
+add_test(NAME golden.pytorch_reference_is_current
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_golden.sh)
+set_tests_properties(golden.pytorch_reference_is_current PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -98,15 +98,13 @@ class Graph {
       throw UsageError("odm::ad::Graph::backward: output is " +
                        shape_string(out.rows(), out.cols()) +
                        ", not 1x1; pass a seed of its shape");
-    run_backward(out, nullptr, options);
+    run_backward(out, [](auto g) { g.setConstant(S(1)); }, options);
   }
   // Reverse pass with an explicit seed (the adjoint of out).
   template <class D>
   void backward(const Var<S>& out, const Eigen::DenseBase<D>& seed, BackwardOptions options = {}) {
     detail::check_assign_shape("odm::ad::Graph::backward seed", out.rows(), out.cols(), seed);
-    seed_.resize(out.rows(), out.cols());  // no allocation once sized
-    seed_ = seed.template cast<S>();
-    run_backward(out, seed_.data(), options);
+    run_backward(out, [&](auto g) { g = seed.derived().array().template cast<S>(); }, options);
   }
 
   std::size_t statements() const { return statements_.size(); }
@@ -175,7 +173,8 @@ class Graph {
     return &s;
   }
 
-  void run_backward(const Var<S>& out, const S* seed, BackwardOptions options) {
+  template <class Seed>
+  void run_backward(const Var<S>& out, Seed&& write_seed, BackwardOptions options) {
     Slot<S>* o = out.slot();
     const auto it = std::find(producer_.begin(), producer_.end(), o);
     if (it == producer_.end())
@@ -190,12 +189,7 @@ class Graph {
     for (Slot<S>* p : params_) p->fresh = !options.accumulate_params && p->requires_grad();
 
     if (o->requires_grad()) {
-      auto g = grad_of(*o);
-      if (seed) {
-        g = ConstArrayMap<S>(seed, o->rows, o->cols);
-      } else {
-        g.setConstant(S(1));
-      }
+      write_seed(grad_of(*o));
       o->fresh = false;
       for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
     }
@@ -211,7 +205,6 @@ class Graph {
   std::vector<std::unique_ptr<StatementBase>> statements_;
   std::vector<Slot<S>*> producer_;  // target of statement i
   std::vector<Slot<S>*> params_;    // parameters used by this graph
-  Eigen::Array<S, Dynamic, Dynamic, Eigen::RowMajor> seed_;
 };
 
 }  // namespace odm::ad
