@@ -40,12 +40,12 @@ add_library(odm_warnings INTERFACE)
 target_compile_options(odm_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
   $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-uninitialized;-Wno-maybe-uninitialized>)
 
-if(ODM_BUILD_TESTS)
-  enable_testing()
-  add_subdirectory(tests)
-endif()
 if(ODM_BUILD_EXAMPLES)
   add_subdirectory(examples)
+endif()
+if(ODM_BUILD_TESTS)  # after the examples: some tests run them
+  enable_testing()
+  add_subdirectory(tests)
 endif()
 if(ODM_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)

@@ -22,8 +22,11 @@ odm_test(ad_losses_test)
 odm_test(ad_graph_test)
 odm_test(ad_no_malloc_test)
 odm_test(ad_custom_node_test)
+odm_test(ad_edge_shapes_test)
 odm_test(nn_test)
 odm_test(optim_test)
+odm_test(readme_example_test)
+odm_test(io_test)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
@@ -57,3 +60,14 @@ set_tests_properties(consumer.find_package_and_add_subdirectory PROPERTIES TIMEO
 add_test(NAME golden.pytorch_reference_is_current
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_golden.sh)
 set_tests_properties(golden.pytorch_reference_is_current PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# The example trainer: a short run must reach a result; bad flags must be refused by name.
+if(TARGET fit_function)
+  add_test(NAME example.fit_function_trains
+    COMMAND fit_function --steps 400 --out ${CMAKE_CURRENT_BINARY_DIR}/fit_function_out)
+  set_tests_properties(example.fit_function_trains PROPERTIES
+    PASS_REGULAR_EXPRESSION "result: held-out MSE [0-9.]+ = [0-9]\\.[0-9]+% of the variance")
+  add_test(NAME example.fit_function_rejects_bad_flags COMMAND fit_function --steps lots)
+  set_tests_properties(example.fit_function_rejects_bad_flags PROPERTIES
+    PASS_REGULAR_EXPRESSION "--steps: 'lots' is not an integer")
+endif()

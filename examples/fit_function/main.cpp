@@ -93,6 +93,9 @@ int run(int argc, char** argv) {
   std::printf("held-out variance of f (the MSE of predicting its mean): %.4f\n", variance);
 
   std::vector<double> curve_step, curve_test;
+  eval.forward();  // the untrained network's loss starts the curve
+  curve_step.push_back(0);
+  curve_test.push_back(eval_loss.value()(0, 0));
   std::uniform_int_distribution<Index> pick(0, train_x.rows() - 1);
   odm::io::Progress progress(steps, "train");
   double train_avg = 0;
@@ -119,8 +122,7 @@ int run(int argc, char** argv) {
       curve_step.push_back(double(step + 1));
       curve_test.push_back(eval_loss.value()(0, 0));
     }
-    progress.update(step + 1, {{"train_mse", train_avg},
-                               {"test_mse", curve_test.empty() ? NAN : curve_test.back()}});
+    progress.update(step + 1, {{"train_mse", train_avg}, {"test_mse", curve_test.back()}});
   }
 
   const double final_mse = curve_test.back();

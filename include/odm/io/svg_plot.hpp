@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -54,11 +55,22 @@ class SvgPlot {
          "fill='white'/>\n";
     o << "<text x='" << width / 2 << "' y='22' text-anchor='middle' font-size='15'>"
       << escape(title_) << "</text>\n";
-    for (int i = 0; i <= 5; ++i) {  // grid and tick labels
-      const double fx = x0 + (x1 - x0) * i / 5, fy = y0 + (y1 - y0) * i / 5;
+    for (double fx : nice_ticks(x0, x1)) {  // vertical grid and x labels
       o << "<line x1='" << px(fx) << "' y1='" << T << "' x2='" << px(fx) << "' y2='" << B
         << "' stroke='#e4e4e4'/>\n<text x='" << px(fx) << "' y='" << B + 16
         << "' text-anchor='middle'>" << number(fx) << "</text>\n";
+    }
+    // Horizontal grid: decades on a log axis (with 2 and 5 when few decades), else nice steps.
+    std::vector<double> yticks;
+    if (log_y) {
+      for (double e = std::floor(y0); e <= y1; ++e)
+        for (double m : {1.0, 2.0, 5.0})
+          if ((m == 1.0 || y1 - y0 < 3) && std::log10(m) + e >= y0 && std::log10(m) + e <= y1)
+            yticks.push_back(std::log10(m) + e);
+    } else {
+      yticks = nice_ticks(y0, y1);
+    }
+    for (double fy : yticks) {
       o << "<line x1='" << L << "' y1='" << py(fy) << "' x2='" << R << "' y2='" << py(fy)
         << "' stroke='#e4e4e4'/>\n<text x='" << L - 6 << "' y='" << py(fy) + 4
         << "' text-anchor='end'>" << number(log_y ? std::pow(10.0, fy) : fy) << "</text>\n";
@@ -75,8 +87,17 @@ class SvgPlot {
       o << "<polyline fill='none' stroke-width='1.6' stroke='" << colors[k % 6] << "' points='";
       for (std::size_t i = 0; i < s.x.size(); ++i)
         if (usable(s.y[i])) o << px(s.x[i]) << "," << py(ty(s.y[i])) << " ";
-      o << "'/>\n<text x='" << R - 8 << "' y='" << T + 16 + 16 * k << "' text-anchor='end' fill='"
-        << colors[k % 6] << "'>" << escape(s.name) << "</text>\n";
+      o << "'/>\n";
+    }
+    // Legend: a framed box in the top-right corner, drawn over the lines.
+    const double lw = 190, lh = 8 + 18.0 * double(series_.size());
+    o << "<rect x='" << R - lw - 8 << "' y='" << T + 8 << "' width='" << lw << "' height='" << lh
+      << "' fill='white' fill-opacity='0.9' stroke='#bbb'/>\n";
+    for (std::size_t k = 0; k < series_.size(); ++k) {
+      const double y = T + 24 + 18.0 * double(k);
+      o << "<line x1='" << R - lw << "' y1='" << y - 4 << "' x2='" << R - lw + 22 << "' y2='" << y - 4
+        << "' stroke-width='2' stroke='" << colors[k % 6] << "'/>\n<text x='" << R - lw + 28
+        << "' y='" << y << "'>" << escape(series_[k].name) << "</text>\n";
     }
     o << "</svg>\n";
     return o.str();
@@ -98,8 +119,19 @@ class SvgPlot {
   double ty(double y) const { return log_y ? std::log10(y) : y; }
   static std::string number(double v) {
     char buf[32];
-    std::snprintf(buf, sizeof buf, "%.3g", v);
+    if (std::abs(v) >= 1 && std::abs(v) < 1e7 && v == std::round(v))
+      std::snprintf(buf, sizeof buf, "%.0f", v);
+    else
+      std::snprintf(buf, sizeof buf, "%.3g", v);
     return buf;
+  }
+  // About five round-numbered ticks (steps of 1, 2 or 5 times a power of ten) in [lo, hi].
+  static std::vector<double> nice_ticks(double lo, double hi) {
+    const double raw = (hi - lo) / 5, mag = std::pow(10.0, std::floor(std::log10(raw)));
+    const double step = raw / mag < 1.5 ? mag : raw / mag < 3.5 ? 2 * mag : raw / mag < 7.5 ? 5 * mag : 10 * mag;
+    std::vector<double> t;
+    for (double v = std::ceil(lo / step) * step; v <= hi + 1e-9 * step; v += step) t.push_back(v);
+    return t;
   }
   static std::string escape(const std::string& s) {
     std::string r;

@@ -1,0 +1,68 @@
+// Progress lines and SVG plots: what a person reads during and after a run.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "odm/io/progress.hpp"
+#include "odm/io/svg_plot.hpp"
+
+namespace odm::io {
+namespace {
+
+std::string read_all(std::FILE* f) {
+  std::rewind(f);
+  std::string s;
+  char buf[256];
+  while (std::fgets(buf, sizeof buf, f)) s += buf;
+  return s;
+}
+
+TEST(Progress, ReportsStepRateAndEtaAndAlwaysTheEnd) {
+  std::FILE* f = std::tmpfile();
+  ASSERT_NE(f, nullptr);
+  Progress p(10, "train", 3600.0, f);  // the interval never passes: only the final line prints
+  for (long i = 1; i <= 10; ++i) p.update(i, {{"loss", 0.5}});
+  const std::string out = read_all(f);
+  std::fclose(f);
+  EXPECT_EQ(out.find("train 10/10  loss 0.5  | "), 0u) << out;
+  EXPECT_NE(out.find("steps/s"), std::string::npos);
+  EXPECT_NE(out.find("ETA"), std::string::npos);
+  EXPECT_EQ(out.find("train 9/10"), std::string::npos);
+}
+
+TEST(Progress, ClockStrings) {
+  EXPECT_EQ(Progress::clock_string(3.25), "3.2s");
+  EXPECT_EQ(Progress::clock_string(125), "2m05s");
+  EXPECT_EQ(Progress::clock_string(7322), "2h02m");
+}
+
+TEST(SvgPlot, DrawsSeriesAndSkipsWhatCannotBePlotted) {
+  SvgPlot plot("a <title>", "step", "loss");
+  plot.log_y = true;
+  plot.add("train", {0, 1, 2, 3}, {1.0, 0.1, NAN, -1.0});  // NaN and non-positive are skipped
+  plot.add("flat", {0, 3}, {0.5, 0.5});
+  const std::string svg = plot.svg();
+  EXPECT_EQ(svg.find("<svg"), 0u);
+  EXPECT_NE(svg.find("a &lt;title&gt;"), std::string::npos);
+  EXPECT_NE(svg.find("(log scale)"), std::string::npos);
+  EXPECT_EQ(svg.find("nan"), std::string::npos);
+  EXPECT_EQ(svg.find("inf"), std::string::npos);
+  size_t polylines = 0;
+  for (size_t at = svg.find("<polyline"); at != std::string::npos; at = svg.find("<polyline", at + 1))
+    ++polylines;
+  EXPECT_EQ(polylines, 2u);
+  EXPECT_THROW(plot.add("bad", {1, 2}, {1}), std::invalid_argument);
+  EXPECT_THROW(plot.save("/nonexistent-dir/x.svg"), std::runtime_error);
+}
+
+TEST(SvgPlot, EmptyAndConstantSeriesStillRender) {
+  SvgPlot plot("t", "x", "y");
+  EXPECT_NE(plot.svg().find("</svg>"), std::string::npos);
+  plot.add("c", {1, 1}, {2, 2});
+  EXPECT_EQ(plot.svg().find("nan"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace odm::io
