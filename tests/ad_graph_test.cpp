@@ -129,3 +129,63 @@ TEST(Graph, NonFiniteValuesPropagateRatherThanHide) {
 
 }  // namespace
 }  // namespace odm::ad
+
+namespace odm::ad {
+namespace {
+
+TEST(GraphData, RefilledAfterForwardDoesNotChangeBackward) {
+  // An RL loop refills its batch data as soon as forward has run; backward must use what
+  // forward used (the review found gather scattering to the new indices).
+  Graph<double> g;
+  Param<double> table(4, 2), ls(1, 2);
+  table.assign(test::random_matrix(4, 2, 1));
+  Indices idx = g.indices(2);
+  idx.assign(Eigen::Array<Index, 2, 1>(0, 1));
+  Mask keep = g.mask(1, 2);
+  auto loss = g.let(sum(gather_rows(table, idx)) + sum(gaussian_entropy(ls, keep)));
+  g.forward();
+  idx.assign(Eigen::Array<Index, 2, 1>(3, 1000));  // out of range now, and different
+  keep.assign(Eigen::Array<bool, 1, 2>(false, false));
+  g.backward(loss);
+  EXPECT_EQ(table.grad().row(0), Eigen::RowVector2d::Ones());
+  EXPECT_EQ(table.grad().row(3), Eigen::RowVector2d::Zero());
+  EXPECT_EQ(ls.grad(), Eigen::RowVector2d::Ones());  // both dimensions were kept in forward
+}
+
+TEST(GraphData, EntropyAcceptsTheMaskShapesTheOtherGaussianTermsAccept) {
+  Graph<double> g;
+  auto ls = g.input(4, 3);
+  auto one_row = g.let(gaussian_entropy(ls, g.mask(1, 3)));
+  auto two_rows = g.let(gaussian_entropy(ls, g.mask(2, 3)));
+  EXPECT_EQ(one_row.rows(), 4);
+  EXPECT_EQ(two_rows.rows(), 4);
+  EXPECT_THROW((void)gaussian_entropy(ls, g.mask(3, 3)), ShapeError);
+}
+
+TEST(GraphData, EmptyHandlesAndForeignDataAreUsageErrors) {
+  Graph<double> g, other;
+  Param<double> empty;
+  EXPECT_THROW((void)(empty + empty), UsageError);
+  EXPECT_THROW(g.backward(Var<double>{}), UsageError);
+  auto x = g.input(2, 2);
+  EXPECT_THROW((void)g.let(softmax(x, other.mask(2, 2))), UsageError);
+  EXPECT_THROW((void)g.let(gather_rows(x, other.indices(1))), UsageError);
+  EXPECT_THROW((void)g.let(softmax(x, Mask())), ShapeError);  // an empty mask is 0x0
+  EXPECT_THROW(g.indices(1).assign(Eigen::Array<double, 1, 1>(2.7)), ValueError);
+}
+
+TEST(GraphData, AFailedStatementRegistersNoParameter) {
+  Graph<double> g, other;
+  Param<double> p(1, 1), q(1, 1);
+  p.grad().setConstant(7.0);
+  auto foreign = other.input(1, 1);
+  EXPECT_THROW((void)g.let(p + foreign), UsageError);
+  auto loss = g.let(sum(q * 2.0));
+  g.forward();
+  g.backward(loss);
+  EXPECT_EQ(p.grad()(0, 0), 7.0);  // not zeroed as "a parameter of this graph no gradient reached"
+  EXPECT_EQ(q.grad()(0, 0), 2.0);
+}
+
+}  // namespace
+}  // namespace odm::ad

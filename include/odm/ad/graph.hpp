@@ -62,11 +62,11 @@ class Graph {
     if (rows < 0 || cols < 0) throw_shape("odm::ad::Graph::mask", "negative size");
     bool* data = arena_.allocate<bool>(static_cast<std::size_t>(rows * cols));
     std::fill(data, data + rows * cols, true);
-    return Mask(data, rows, cols);
+    return Mask(data, rows, cols, this);
   }
   Indices indices(Index size) {
     if (size < 0) throw_shape("odm::ad::Graph::indices", "negative size");
-    return Indices(arena_.allocate<Index>(static_cast<std::size_t>(size)), size);
+    return Indices(arena_.allocate<Index>(static_cast<std::size_t>(size)), size, this);
   }
 
   // Add a statement: evaluate expr into a new Var on each forward.
@@ -78,10 +78,16 @@ class Graph {
     Slot<S>* target = new_slot(statement->expr.rows(), statement->expr.cols(),
                                SlotKind::intermediate, std::move(name));
     statement->target = target;
-    if constexpr (X::kMaterializes) {
-      statement->expr.bind_into(*this, target);
-    } else {
-      statement->expr.bind(*this);
+    const std::size_t params_before = params_.size();
+    try {
+      if constexpr (X::kMaterializes) {
+        statement->expr.bind_into(*this, target);
+      } else {
+        statement->expr.bind(*this);
+      }
+    } catch (...) {  // a statement that failed to bind leaves no parameters registered
+      params_.resize(params_before);
+      throw;
     }
     producer_.push_back(target);
     statements_.push_back(std::move(statement));
@@ -94,6 +100,7 @@ class Graph {
 
   // Reverse pass from a 1x1 output (seed 1).
   void backward(const Var<S>& out, BackwardOptions options = {}) {
+    if (!out.valid()) throw UsageError("odm::ad::Graph::backward: the output Var is empty");
     if (out.rows() != 1 || out.cols() != 1)
       throw UsageError("odm::ad::Graph::backward: output is " +
                        shape_string(out.rows(), out.cols()) +
@@ -103,6 +110,7 @@ class Graph {
   // Reverse pass with an explicit seed (the adjoint of out).
   template <class D>
   void backward(const Var<S>& out, const Eigen::DenseBase<D>& seed, BackwardOptions options = {}) {
+    if (!out.valid()) throw UsageError("odm::ad::Graph::backward: the output Var is empty");
     detail::check_assign_shape("odm::ad::Graph::backward seed", out.rows(), out.cols(), seed);
     run_backward(out, [&](auto g) { g = seed.derived().array().template cast<S>(); }, options);
   }
@@ -119,6 +127,13 @@ class Graph {
   template <class T = S>
   T* scratch(Index count) {
     return arena_.allocate<T>(static_cast<std::size_t>(std::max<Index>(count, 0)));
+  }
+  // Masks and Indices live in the arena of the graph that made them.
+  template <class Data>
+  void use_data(const Data& d, const char* what) {
+    if (d.owner() != this)
+      throw UsageError(std::string("odm::ad::Graph: a ") + what +
+                       (d.owner() ? " of another graph is used here" : " that is empty is used here"));
   }
   void use_leaf(Slot<S>* s) {
     if (s->kind == SlotKind::param) {
@@ -175,6 +190,7 @@ class Graph {
 
   template <class Seed>
   void run_backward(const Var<S>& out, Seed&& write_seed, BackwardOptions options) {
+    if (!out.valid()) throw UsageError("odm::ad::Graph::backward: the output Var is empty");
     Slot<S>* o = out.slot();
     const auto it = std::find(producer_.begin(), producer_.end(), o);
     if (it == producer_.end())

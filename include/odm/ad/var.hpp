@@ -78,7 +78,8 @@ Var<S, R, C> shape_cast(const Var<S, R0, C0>& v) {
 }
 
 // A learnable matrix. It owns its value and gradient; graphs refer to it by pointer, so a Param
-// must outlive the graphs built from it. Moving a Param keeps the storage where it is.
+// must outlive the graphs built from it. Moving a Param keeps the storage where it is; assigning
+// a new Param over one a graph uses frees the storage that graph points to (rebuild the graph).
 template <class S, Index R = Dynamic, Index C = Dynamic>
 class Param {
  public:
@@ -109,11 +110,14 @@ class Param {
   Param& operator=(Param&&) noexcept = default;
 
   bool valid() const { return storage_ != nullptr; }
-  Index rows() const { return storage_->slot.rows; }
-  Index cols() const { return storage_->slot.cols; }
+  Index rows() const { return slot()->rows; }
+  Index cols() const { return slot()->cols; }
   Index size() const { return rows() * cols(); }
-  const std::string& name() const { return storage_->slot.name; }
-  Slot<S>* slot() const { return &storage_->slot; }
+  const std::string& name() const { return slot()->name; }
+  Slot<S>* slot() const {
+    if (!storage_) throw UsageError("odm::ad::Param: used while empty (default-made or moved from)");
+    return &storage_->slot;
+  }
   Var<S, R, C> var() const { return Var<S, R, C>(slot()); }
 
   MatrixMap<S, R, C> value() const { return MatrixMap<S, R, C>(slot()->value, rows(), cols()); }
@@ -143,13 +147,17 @@ class Param {
 };
 
 // Booleans with a graph's life (attention and padding masks). true means "keep this entry".
+// Ops read a mask in forward and keep what backward needs, so it may be refilled as soon as
+// forward has run.
 class Mask {
  public:
   using Values = Eigen::Map<Eigen::Array<bool, Dynamic, Dynamic, Eigen::RowMajor>>;
   Mask() = default;
-  Mask(bool* data, Index rows, Index cols) : data_(data), rows_(rows), cols_(cols) {}
+  Mask(bool* data, Index rows, Index cols, const void* owner)
+      : data_(data), rows_(rows), cols_(cols), owner_(owner) {}
   Index rows() const { return rows_; }
   Index cols() const { return cols_; }
+  const void* owner() const { return owner_; }
   const bool* data() const { return data_; }
   Values values() const { return Values(data_, rows_, cols_); }
   template <class D>
@@ -161,15 +169,18 @@ class Mask {
  private:
   bool* data_ = nullptr;
   Index rows_ = 0, cols_ = 0;
+  const void* owner_ = nullptr;
 };
 
-// Row numbers with a graph's life (embedding lookups). Checked against the table on every use.
+// Row numbers with a graph's life (embedding lookups). Checked against the table on every
+// forward, which keeps its own copy for backward, so they may be refilled once forward has run.
 class Indices {
  public:
   using Values = Eigen::Map<Eigen::Array<Index, Dynamic, 1>>;
   Indices() = default;
-  Indices(Index* data, Index size) : data_(data), size_(size) {}
+  Indices(Index* data, Index size, const void* owner) : data_(data), size_(size), owner_(owner) {}
   Index size() const { return size_; }
+  const void* owner() const { return owner_; }
   const Index* data() const { return data_; }
   Values values() const { return Values(data_, size_); }
   template <class D>
@@ -177,12 +188,20 @@ class Indices {
     if (v.size() != size_)
       throw_shape("odm::ad::Indices", "assigned " + std::to_string(v.size()) +
                                           " indices to a list of " + std::to_string(size_));
-    for (Index i = 0; i < size_; ++i) data_[i] = static_cast<Index>(v.derived().coeff(i));
+    for (Index i = 0; i < size_; ++i) {
+      const auto x = v.derived().coeff(i);
+      const Index r = static_cast<Index>(x);
+      if (static_cast<decltype(x)>(r) != x)
+        throw ValueError("odm::ad::Indices: value at position " + std::to_string(i) +
+                         " is not a whole number");
+      data_[i] = r;
+    }
   }
 
  private:
   Index* data_ = nullptr;
   Index size_ = 0;
+  const void* owner_ = nullptr;
 };
 
 }  // namespace odm::ad

@@ -1,7 +1,8 @@
 // gather_rows(table, indices): row indices[i] of table as row i (an embedding lookup).
 // Backward scatter-adds each row of g into the table row it came from, so repeated indices sum.
 // Indices are data: they are checked against the table on every forward, and one out of range
-// raises ValueError naming its position.
+// raises ValueError naming its position. Forward keeps the indices it used, so backward scatters
+// to the same rows even if the caller has refilled the Indices for the next batch.
 #pragma once
 
 #include <string>
@@ -21,6 +22,10 @@ class GatherRows : public StoredNode<GatherRows<T>, typename T::Scalar>, public 
   GatherRows(T table, Indices indices) : UnaryChildren<T>{std::move(table)}, indices_(indices) {}
   Index rows() const { return indices_.size(); }
   Index cols() const { return this->a_.cols(); }
+  void bind_scratch(Graph<Scalar>& g) {
+    g.use_data(indices_, "Indices");
+    used_ = g.template scratch<Index>(rows());
+  }
 
   void compute() {
     const auto table = this->a_.value();
@@ -32,6 +37,7 @@ class GatherRows : public StoredNode<GatherRows<T>, typename T::Scalar>, public 
         throw ValueError("odm::ad::gather_rows: index " + std::to_string(r) + " at position " +
                          std::to_string(i) + " is outside the table's " + std::to_string(n) +
                          " rows");
+      used_[i] = r;
       y.row(i) = table.row(r);
     }
   }
@@ -41,12 +47,13 @@ class GatherRows : public StoredNode<GatherRows<T>, typename T::Scalar>, public 
     prepare_scatter(s);
     auto d = grad_of<Scalar, T::RowsAtCompileTime, T::ColsAtCompileTime>(s);
     const auto g = this->out_grad();
-    for (Index i = 0; i < rows(); ++i) d.row(indices_.data()[i]) += g.row(i);
+    for (Index i = 0; i < rows(); ++i) d.row(used_[i]) += g.row(i);
     this->a_.propagate();
   }
 
  private:
   Indices indices_;
+  Index* used_ = nullptr;  // the indices of the last forward
 };
 
 template <Operand T>

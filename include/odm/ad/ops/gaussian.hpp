@@ -68,22 +68,26 @@ class RowSink {
   bool add_;
 };
 
-// The kept-dimension weights (1 or 0) of each sample row, in a scratch row bound once.
+// The kept-dimension weights (1 or 0) of each sample row. snapshot() copies the mask at forward,
+// so backward uses what forward used even if the caller refills the mask in between.
 template <class S>
 class KeepRow {
  public:
   explicit KeepRow(std::optional<Mask> mask) : mask_(mask) {}
   void bind(Graph<S>& g, Index cols) {
     cols_ = cols;
-    data_ = g.scratch(cols);
-    if (!mask_) std::fill(data_, data_ + cols, S(1));
+    rows_ = mask_ ? mask_->rows() : 1;
+    if (mask_) g.use_data(*mask_, "Mask");
+    data_ = g.scratch(rows_ * cols);
+    std::fill(data_, data_ + rows_ * cols, S(1));
+  }
+  void snapshot() {
+    if (!mask_) return;
+    const bool* m = mask_->data();
+    for (Index k = 0; k < rows_ * cols_; ++k) data_[k] = m[k] ? S(1) : S(0);
   }
   Eigen::Map<const Eigen::Array<S, 1, Dynamic>> operator()(Index i) const {
-    if (mask_) {
-      const bool* m = mask_->data() + (i % mask_->rows()) * cols_;
-      for (Index j = 0; j < cols_; ++j) data_[j] = m[j] ? S(1) : S(0);
-    }
-    return {data_, cols_};
+    return {data_ + (i % rows_) * cols_, cols_};
   }
   const std::optional<Mask>& mask() const { return mask_; }
 
@@ -96,7 +100,7 @@ class KeepRow {
  private:
   std::optional<Mask> mask_;
   S* data_ = nullptr;
-  Index cols_ = 0;
+  Index rows_ = 1, cols_ = 0;
 };
 
 }  // namespace detail
@@ -125,6 +129,7 @@ class GaussianLogProb : public StoredNode<GaussianLogProb<M, L, X>, typename M::
   void bind_scratch(Graph<Scalar>& g) { keep_.bind(g, mu_.cols()); }
 
   void compute() {
+    keep_.snapshot();
     const auto mu = mu_.value();
     const auto ls = ls_.value();
     const auto x = x_.value();
@@ -174,16 +179,17 @@ class GaussianEntropy : public StoredNode<GaussianEntropy<L>, typename L::Scalar
 
   GaussianEntropy(L log_std, std::optional<Mask> keep)
       : UnaryChildren<L>{std::move(log_std)}, keep_(keep) {
-    const char* op = "odm::ad::gaussian_entropy";
-    if (keep)
-      detail::check_rows_broadcast(op, "log_std must have one row or one per mask row",
-                                   keep->rows(), keep->cols(), this->a_.rows(), this->a_.cols());
+    // One value per sample: log_std's rows, or the mask's when log_std is one shared row.
+    detail::check_mask("odm::ad::gaussian_entropy", keep, rows(), this->a_.cols());
   }
-  Index rows() const { return keep_.mask() ? keep_.mask()->rows() : this->a_.rows(); }
+  Index rows() const {
+    return this->a_.rows() == 1 && keep_.mask() ? keep_.mask()->rows() : this->a_.rows();
+  }
   Index cols() const { return 1; }
   void bind_scratch(Graph<Scalar>& g) { keep_.bind(g, this->a_.cols()); }
 
   void compute() {
+    keep_.snapshot();
     const auto ls = this->a_.value();
     auto y = this->out();
     const Scalar c = Scalar(0.5 * (1 + std::log(2 * std::numbers::pi)));
@@ -232,6 +238,7 @@ class GaussianKl : public StoredNode<GaussianKl<M1, L1, M2, L2>, typename M1::Sc
   void bind_scratch(Graph<Scalar>& g) { keep_.bind(g, mu1_.cols()); }
 
   void compute() {
+    keep_.snapshot();
     const auto mu1 = mu1_.value(), mu2 = mu2_.value();
     const auto ls1 = ls1_.value(), ls2 = ls2_.value();
     auto y = this->out();

@@ -35,7 +35,9 @@ class MaskedMse : public StoredNode<MaskedMse<P, T>, typename P::Scalar>,
   Index rows() const { return 1; }
   Index cols() const { return 1; }
   void bind_scratch(Graph<Scalar>& g) {
-    if (keep_) weight_ = g.scratch(keep_->rows() * keep_->cols());
+    if (!keep_) return;
+    g.use_data(*keep_, "Mask");
+    weight_ = g.scratch(keep_->rows() * keep_->cols());
   }
 
   void compute() {

@@ -40,6 +40,7 @@ class Softmax : public StoredNode<Softmax<A, Log>, typename A::Scalar>, public U
   Index cols() const { return this->a_.cols(); }
 
   void bind_scratch(Graph<Scalar>& g) {
+    if (mask_) g.use_data(*mask_, "Mask");
     row_dot_ = g.scratch(rows());
     if constexpr (Log) kept_ = g.scratch(rows() * cols());
   }
