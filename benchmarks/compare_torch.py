@@ -131,7 +131,8 @@ def main():
             short.append(name)
         lines.append(f"| {name} | {o * 1e6:.2f} | {t * 1e6:.2f} | {ratio:.2f}x | {want:.0f}x | {met} |")
     env = {k: os.environ.get(k, "(unset)") for k in
-           ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+           ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+            "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")}
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")),
                platform.processor())
     meta = (f"torch {torch.__version__}, {torch.get_num_threads()} thread; {cpu}; "

@@ -7,6 +7,10 @@ cd "$(dirname "$0")/.."
 cmake --preset release -DODM_BUILD_BENCHMARKS=ON >/dev/null
 cmake --build build/release --target bench_ad bench_gemm -j"$(nproc)"
 # The environment pins OpenBLAS to its AVX2 kernels (OPENBLAS_CORETYPE); unpinned here only, so
-# PyTorch gets its best BLAS. One BLAS thread, as odm uses one.
+# PyTorch gets its best BLAS. One BLAS thread, as odm uses one. glibc's mmap and trim thresholds
+# are raised so PyTorch's freed tensors are reused instead of returned to the kernel: with the
+# defaults every step pays for fresh pages (9-13 us per 4 KiB here) and PyTorch runs up to 2x
+# slower. odm allocates nothing per step, so the setting only helps the peer.
 exec env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 \
+  MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=1073741824 \
   /usr/bin/python3 benchmarks/compare_torch.py build/release/benchmarks/bench_ad "$@"
