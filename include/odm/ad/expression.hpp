@@ -36,12 +36,6 @@ class Graph;
 
 constexpr bool dims_compatible(Index a, Index b) { return a == Dynamic || b == Dynamic || a == b; }
 constexpr Index merge_dims(Index a, Index b) { return a == Dynamic ? b : a; }
-constexpr Index mul_dims(Index a, Index b) {
-  return a == Dynamic || b == Dynamic ? Dynamic : a * b;
-}
-constexpr Index div_dims(Index a, Index b) {
-  return a == Dynamic || b == Dynamic ? Dynamic : a / b;
-}
 
 namespace detail {
 inline void check_same_shape(const char* op, Index r1, Index c1, Index r2, Index c2) {

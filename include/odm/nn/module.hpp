@@ -11,7 +11,7 @@
 #include <type_traits>
 #include <vector>
 
-#include "odm/ad/var.hpp"
+#include "odm/ad/expression.hpp"
 
 namespace odm::nn {
 
@@ -27,18 +27,13 @@ struct NamedParam {
   bool frozen() const { return slot->mode == ad::GradMode::none; }
 };
 
-template <class T>
-struct is_param : std::false_type {};
-template <class S, Index R, Index C>
-struct is_param<Param<S, R, C>> : std::true_type {};
-
 // Calls f(path, param) for every parameter below module, depth first, in declaration order.
 template <class Module, class F>
 void for_each_param(Module& module, F&& f, const std::string& prefix = {}) {
   module.visit([&](std::string_view name, auto& member) {
     using M = std::remove_cvref_t<decltype(member)>;
     const std::string path = prefix + std::string(name);
-    if constexpr (is_param<M>::value) {
+    if constexpr (ad::is_param<M>::value) {
       f(path, member);
     } else {
       for_each_param(member, f, path + ".");
