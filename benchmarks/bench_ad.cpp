@@ -104,11 +104,4 @@ BENCHMARK(BM_mlp)->Arg(1280)->Arg(1)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  benchmark::AddCustomContext("odm_simd", odm::kernels::kSimdName);  // which kernels were compiled
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
-}
+#include "bench_main.hpp"

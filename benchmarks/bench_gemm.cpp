@@ -62,11 +62,4 @@ BENCHMARK(BM_eigen_product)->DenseRange(0, 3)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 
-int main(int argc, char** argv) {
-  benchmark::AddCustomContext("odm_simd", odm::kernels::kSimdName);  // which kernels were compiled
-  benchmark::Initialize(&argc, argv);
-  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  benchmark::RunSpecifiedBenchmarks();
-  benchmark::Shutdown();
-  return 0;
-}
+#include "bench_main.hpp"
