@@ -1,4 +1,5 @@
 // Layers: gradient checks in double through their own parameters, shapes, names, init.
+#include "odm/nn/init.hpp"
 #include "odm/nn/mlp.hpp"
 #include "support/test_support.hpp"
 
@@ -78,3 +79,14 @@ TEST(Mlp, ParameterNamesFollowStateDictPaths) {
 
 }  // namespace
 }  // namespace odm::nn
+
+TEST(Init, OrthogonalRowsOrColumnsAreOrthonormalTimesGain) {
+  std::mt19937_64 rng(3);
+  odm::ad::Param<double> tall(7, 3), wide(3, 7);
+  odm::nn::init::orthogonal(tall, 2.0, rng);
+  odm::nn::init::orthogonal(wide, 0.5, rng);
+  const Eigen::MatrixXd tt = tall.value().transpose() * tall.value();
+  const Eigen::MatrixXd ww = wide.value() * wide.value().transpose();
+  EXPECT_LT((tt - 4.0 * Eigen::MatrixXd::Identity(3, 3)).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT((ww - 0.25 * Eigen::MatrixXd::Identity(3, 3)).cwiseAbs().maxCoeff(), 1e-12);
+}

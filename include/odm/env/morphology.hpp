@@ -1,0 +1,154 @@
+// Morphology: how a body describes itself in the per-joint terms every ODM policy shares.
+//
+// K joints (tokens), n observation features and m action slots per joint, x exteroceptive values.
+// A joint that lacks a feature or an actuator has it masked (mask true = present), so bodies of
+// different shapes fill the same K x n / K x m grids. The flat layouts say where each flat entry
+// (the vector a Gymnasium user of that body gets) lives in the grids.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "odm/core/eigen.hpp"
+#include "odm/core/error.hpp"
+
+namespace odm::env {
+
+template <class T>
+using RowMatrix = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// Where one flat observation entry comes from: a (joint, feature) cell, or exteroception[index].
+struct FlatObsEntry {
+  enum class Source : std::uint8_t { joint, extero } source;
+  Index joint;    // joint row, or -1 for exteroception
+  Index feature;  // column within the joint row, or index into the exteroceptive vector
+};
+
+struct Morphology {
+  std::string name;                 // body name, e.g. "hopper"
+  Index joints = 0;                 // K
+  Index obs_per_joint = 0;          // n
+  Index act_per_joint = 0;          // m
+  Index extero = 0;                 // x
+  RowMatrix<bool> obs_mask;         // K x n, true where the joint has that feature
+  RowMatrix<bool> act_mask;         // K x m, true where the joint has that actuator
+  std::vector<Index> parent;        // K entries: parent joint in the kinematic tree, -1 for a root
+  std::vector<std::string> joint_names;  // K entries
+  // Flat action order: flat_action[i] = (joint, slot) of the i-th entry of the flat action vector.
+  std::vector<std::pair<Index, Index>> flat_action;
+  // Flat observation order: one entry per element of Observation::flat.
+  std::vector<FlatObsEntry> flat_obs;
+  Eigen::VectorXd action_low, action_high;  // per flat action entry (n_a)
+
+  Index flat_obs_size() const { return Index(flat_obs.size()); }        // n_s
+  Index flat_action_size() const { return Index(flat_action.size()); }  // n_a
+
+  // Throws ValueError naming the first inconsistency (mask shapes, parents, layouts, bounds).
+  void validate() const {
+    auto fail = [&](const std::string& what) {
+      throw ValueError("odm::env::Morphology '" + name + "': " + what);
+    };
+    if (joints <= 0 || obs_per_joint < 0 || act_per_joint < 0 || extero < 0)
+      fail("K must be positive and n, m, x non-negative");
+    if (obs_mask.rows() != joints || obs_mask.cols() != obs_per_joint)
+      fail("obs_mask is " + shape_string(obs_mask.rows(), obs_mask.cols()) + ", expected K x n = " +
+           shape_string(joints, obs_per_joint));
+    if (act_mask.rows() != joints || act_mask.cols() != act_per_joint)
+      fail("act_mask is " + shape_string(act_mask.rows(), act_mask.cols()) + ", expected K x m = " +
+           shape_string(joints, act_per_joint));
+    if (Index(parent.size()) != joints) fail("parent must have K entries");
+    if (Index(joint_names.size()) != joints) fail("joint_names must have K entries");
+    for (Index k = 0; k < joints; ++k)
+      if (parent[k] < -1 || parent[k] >= joints || parent[k] == k)
+        fail("joint " + std::to_string(k) + " has parent " + std::to_string(parent[k]));
+    for (const auto& [j, s] : flat_action)
+      if (j < 0 || j >= joints || s < 0 || s >= act_per_joint || !act_mask(j, s))
+        fail("flat action entry (" + std::to_string(j) + ", " + std::to_string(s) +
+             ") is not an unmasked action cell");
+    if (Index(flat_action.size()) != act_mask.count())
+      fail("flat action layout has " + std::to_string(flat_action.size()) +
+           " entries but act_mask has " + std::to_string(act_mask.count()) + " present cells");
+    for (const auto& e : flat_obs) {
+      const bool ok = e.source == FlatObsEntry::Source::joint
+                          ? (e.joint >= 0 && e.joint < joints && e.feature >= 0 &&
+                             e.feature < obs_per_joint && obs_mask(e.joint, e.feature))
+                          : (e.feature >= 0 && e.feature < extero);
+      if (!ok) fail("flat observation entry points outside the present cells");
+    }
+    if (action_low.size() != flat_action_size() || action_high.size() != flat_action_size())
+      fail("action bounds must have n_a entries");
+    for (Index i = 0; i < flat_action_size(); ++i)
+      if (!(action_low[i] <= action_high[i]))
+        fail("action bound " + std::to_string(i) + " has low > high or NaN");
+  }
+};
+
+// One observation, in both forms: the per-joint grid (masked cells are 0) with exteroception, and
+// the flat vector in the body's Gymnasium order.
+struct Observation {
+  RowMatrix<double> joints;   // K x n
+  Eigen::VectorXd extero;     // x
+  Eigen::VectorXd flat;       // n_s
+
+  void resize(const Morphology& m) {
+    joints.setZero(m.joints, m.obs_per_joint);
+    extero.setZero(m.extero);
+    flat.setZero(m.flat_obs_size());
+  }
+  // Fills `flat` from the grid and exteroception, following m.flat_obs.
+  void flatten(const Morphology& m) {
+    for (Index i = 0; i < m.flat_obs_size(); ++i) {
+      const FlatObsEntry& e = m.flat_obs[std::size_t(i)];
+      flat[i] = e.source == FlatObsEntry::Source::joint ? joints(e.joint, e.feature)
+                                                        : extero[e.feature];
+    }
+  }
+};
+
+// What a finished episode reports (undiscounted return and number of steps).
+struct EpisodeEnd {
+  double episode_return = 0;
+  Index length = 0;
+};
+
+// The result of one step. `observation` is the observation after the action; when the episode
+// ended (terminated or truncated) it is that episode's final observation.
+struct Step {
+  Observation observation;
+  double reward = 0;
+  bool terminated = false;  // the task ended (a fall): do not bootstrap
+  bool truncated = false;   // cut by a limit: bootstrap from `observation`
+  bool diverged = false;    // the simulator blew up; also sets terminated
+  bool done() const { return terminated || truncated; }
+  EpisodeEnd episode;       // valid when done()
+};
+
+// Scatter a flat action (n_a) into the K x m grid (masked cells 0), and back.
+inline void action_to_grid(const Morphology& m, const Eigen::Ref<const Eigen::VectorXd>& flat,
+                           RowMatrix<double>& grid) {
+  if (flat.size() != m.flat_action_size())
+    throw ShapeError("odm::env::action_to_grid: action has " + std::to_string(flat.size()) +
+                     " entries, body '" + m.name + "' takes " +
+                     std::to_string(m.flat_action_size()));
+  grid.setZero(m.joints, m.act_per_joint);
+  for (Index i = 0; i < m.flat_action_size(); ++i) {
+    const auto [j, s] = m.flat_action[std::size_t(i)];
+    grid(j, s) = flat[i];
+  }
+}
+
+inline void grid_to_action(const Morphology& m, const RowMatrix<double>& grid,
+                           Eigen::VectorXd& flat) {
+  if (grid.rows() != m.joints || grid.cols() != m.act_per_joint)
+    throw ShapeError("odm::env::grid_to_action: grid is " + shape_string(grid.rows(), grid.cols()) +
+                     ", body '" + m.name + "' has K x m = " +
+                     shape_string(m.joints, m.act_per_joint));
+  flat.resize(m.flat_action_size());
+  for (Index i = 0; i < m.flat_action_size(); ++i) {
+    const auto [j, s] = m.flat_action[std::size_t(i)];
+    flat[i] = grid(j, s);
+  }
+}
+
+}  // namespace odm::env
