@@ -4,6 +4,7 @@
 #include "odm/ad/expression.hpp"
 #include "odm/ad/functors.hpp"
 #include "odm/ad/graph.hpp"
+#include "odm/ad/ops/attention.hpp"
 #include "odm/ad/ops/broadcast.hpp"
 #include "odm/ad/ops/elementwise.hpp"
 #include "odm/ad/ops/gather.hpp"
