@@ -71,6 +71,10 @@ std::vector<Case> cases() {
       {"gaussian_entropy", [](Graph<double>& g, const V& v) { return g.let(gaussian_entropy(v[0])); }, "B", true},
       {"gaussian_kl",
        [](Graph<double>& g, const V& v) { return g.let(gaussian_kl(v[0], v[2], v[1], v[3])); }, "BBRR", true},
+      {"attention",
+       [](Graph<double>& g, const V& v) {
+         return g.let(attention(v[0], v[1], v[1], AttentionShape{1, 1, true}));
+       }, "BB", true},
   };
 }
 

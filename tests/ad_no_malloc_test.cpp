@@ -17,6 +17,8 @@ std::atomic<long> g_eigen_refusals{0};
     if (!(x)) ++::g_eigen_refusals;        \
   } while (false)
 
+#include "odm/nn/embedding.hpp"
+#include "odm/nn/transformer.hpp"
 #include "support/test_support.hpp"
 
 namespace {
@@ -198,6 +200,44 @@ TEST(NoMalloc, EveryOpInSteadyState) {
   EXPECT_EQ(allocations, 0);
   EXPECT_EQ(refusals, 0);
   EXPECT_TRUE(table.grad().allFinite());
+  EXPECT_TRUE(std::isfinite(loss.value()(0, 0)));
+}
+
+TEST(NoMalloc, TransformerStackWithEmbeddingsAndMasks) {
+  const Index batch = 4, t = 5, width = 16;
+  std::mt19937_64 rng(6);
+  nn::TransformerStack<float, 2, 16> stack(2, width, nn::BlockOptions{32});
+  nn::Embedding<float, 16> position(t);
+  stack.reset(rng);
+  position.reset(rng);
+  Graph<float> g;
+  auto x = g.input<Dynamic, 16>(batch * t, width);
+  x.value() = test::random_matrix(batch * t, width, 7).cast<float>();
+  Indices pos = g.indices(batch * t);
+  for (Index i = 0; i < batch * t; ++i) pos.values()(i) = i % t;
+  nn::AttentionContext ctx{batch, true, g.mask(batch, t)};
+  ctx.key_mask->values().col(t - 1).setConstant(false);
+  auto h = g.let(x + position(pos));
+  auto y = stack(g, h, ctx);
+  auto loss = g.let(mean(square(y)));
+  auto params = nn::parameters<float>(stack);
+  auto step = [&] {
+    g.forward();
+    g.backward(loss);
+    for (auto& p : params)
+      Eigen::Map<Eigen::ArrayXf>(p.slot->value, p.size()) -=
+          0.01f * Eigen::Map<const Eigen::ArrayXf>(p.slot->grad, p.size());
+  };
+  step();
+  long allocations = 0, refusals = 0;
+  {
+    Window wdw;
+    for (int i = 0; i < 5; ++i) step();
+    allocations = g_allocations;
+    refusals = g_eigen_refusals;
+  }
+  EXPECT_EQ(allocations, 0);
+  EXPECT_EQ(refusals, 0);
   EXPECT_TRUE(std::isfinite(loss.value()(0, 0)));
 }
 
