@@ -5,7 +5,9 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <thread>
 #include <tuple>
+#include <vector>
 
 #include "odm/kernels/gemm.hpp"
 
@@ -75,6 +77,46 @@ TEST(Gemm, LeadingDimensionsLargerThanTheMatrix) {
   const Mat<double> ref = a.leftCols(5) * b.leftCols(4);
   EXPECT_LT((c.leftCols(4) - ref).cwiseAbs().maxCoeff(), 1e-14);
   EXPECT_EQ(c.rightCols(6), Mat<double>::Zero(3, 6));
+}
+
+// Threaded products split rows (or columns) into whole tiles; each element's sum over K keeps
+// its order, so the result must equal the one-thread result bit for bit.
+TEST(Gemm, ThreadedProductsEqualSerialOnes) {
+  struct Shape { Index m, n, k; Trans ta, tb; };
+  const Shape shapes[] = {{1280, 128, 128, Trans::no, Trans::yes}, {128, 128, 1280, Trans::yes, Trans::no},
+                          {37, 700, 300, Trans::no, Trans::no}, {301, 45, 333, Trans::yes, Trans::yes}};
+  for (const Shape& s : shapes)
+    for (bool accumulate : {false, true}) {
+      const Mat<float> a = s.ta == Trans::no ? random<float>(s.m, s.k, 4) : random<float>(s.k, s.m, 4);
+      const Mat<float> b = s.tb == Trans::no ? random<float>(s.k, s.n, 5) : random<float>(s.n, s.k, 5);
+      Mat<float> serial = random<float>(s.m, s.n, 6), threaded = serial;
+      set_num_threads(1);
+      gemm<float>(s.m, s.n, s.k, a.data(), a.cols(), s.ta, b.data(), b.cols(), s.tb, serial.data(), s.n,
+                  accumulate);
+      for (int threads : {2, 3}) {
+        set_num_threads(threads);
+        Mat<float> c = threaded;
+        gemm<float>(s.m, s.n, s.k, a.data(), a.cols(), s.ta, b.data(), b.cols(), s.tb, c.data(), s.n,
+                    accumulate);
+        EXPECT_TRUE(c == serial) << s.m << "x" << s.n << "x" << s.k << " on " << threads << " threads";
+      }
+    }
+  set_num_threads(1);
+  EXPECT_THROW(set_num_threads(0), ValueError);
+  EXPECT_EQ(num_threads(), 1);
+}
+
+// A pool busy with one caller's job runs a second caller's job on that caller's thread.
+TEST(ThreadPoolTest, ConcurrentCallersAllFinish) {
+  ThreadPool pool(2);
+  std::atomic<long> sum{0};
+  std::vector<std::thread> callers;
+  for (int c = 0; c < 4; ++c)
+    callers.emplace_back([&] {
+      for (int r = 0; r < 200; ++r) pool.run(8, [&](int i) { sum += i; });
+    });
+  for (auto& t : callers) t.join();
+  EXPECT_EQ(sum.load(), 4L * 200 * 28);
 }
 
 }  // namespace

@@ -19,6 +19,7 @@
 
 #include "odm/core/error.hpp"
 #include "odm/kernels/simd.hpp"
+#include "odm/kernels/thread_pool.hpp"
 
 namespace odm::kernels {
 
@@ -125,12 +126,10 @@ inline void gemm_dots(Index M, Index N, Index K, const S* A, Index lda, const S*
 
 }  // namespace detail
 
-// C (M x N, leading dimension ldc) = op(A) op(B)   when accumulate is false (C is not read), or
-// C += op(A) op(B) when accumulate is true. op(A) is M x K: A itself (M x K, lda) or, with
-// Trans::yes, the transpose of a K x M matrix. Likewise op(B) is K x N. All storage row-major.
+// One thread's product; gemm() below splits large ones across the thread pool.
 template <class S>
-void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B, Index ldb,
-          Trans tb, S* C, Index ldc, bool accumulate) {
+void gemm_serial(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B, Index ldb,
+                 Trans tb, S* C, Index ldc, bool accumulate) {
   using Tile = GemmTile<S>;
   constexpr int MR = Tile::mr, NR = Tile::nr;
   if (M <= 0 || N <= 0) return;
@@ -218,6 +217,41 @@ void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B
       }
     }
   }
+}
+
+// C (M x N, leading dimension ldc) = op(A) op(B)   when accumulate is false (C is not read), or
+// C += op(A) op(B) when accumulate is true. op(A) is M x K: A itself (M x K, lda) or, with
+// Trans::yes, the transpose of a K x M matrix. Likewise op(B) is K x N. All storage row-major.
+//
+// With more than one thread (ODM_NUM_THREADS, set_num_threads) a product of at least
+// kParallelFlops is cut into one block of rows (or of columns, when N > M) per thread. Every
+// element is still summed over K in the same order, so the result does not depend on the count.
+inline constexpr double kParallelFlops = 4e6;  // ~20 us on one core: well above the hand-off cost
+
+template <class S>
+void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B, Index ldb,
+          Trans tb, S* C, Index ldc, bool accumulate) {
+  ThreadPool& pool = ThreadPool::global();
+  const int threads = pool.threads();
+  if (threads == 1 || 2.0 * double(M) * double(N) * double(K) < kParallelFlops) {
+    gemm_serial(M, N, K, A, lda, ta, B, ldb, tb, C, ldc, accumulate);
+    return;
+  }
+  const bool by_rows = M >= N;
+  const Index extent = by_rows ? M : N;
+  const Index quantum = by_rows ? GemmTile<S>::mr : GemmTile<S>::nr;  // whole register tiles
+  const Index blocks = (extent + quantum - 1) / quantum;
+  const int parts = int(std::min<Index>(threads, blocks));
+  const Index ras = ta == Trans::no ? lda : 1, cbs = tb == Trans::no ? 1 : ldb;
+  pool.run(parts, [&](int p) {
+    const Index lo = std::min(extent, blocks * p / parts * quantum);
+    const Index hi = std::min(extent, blocks * (p + 1) / parts * quantum);
+    if (hi <= lo) return;
+    if (by_rows)
+      gemm_serial(hi - lo, N, K, A + lo * ras, lda, ta, B, ldb, tb, C + lo * ldc, ldc, accumulate);
+    else
+      gemm_serial(M, hi - lo, K, A, lda, ta, B + lo * cbs, ldb, tb, C + lo, ldc, accumulate);
+  });
 }
 
 }  // namespace odm::kernels
