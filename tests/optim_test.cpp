@@ -21,7 +21,7 @@ TEST(Adam, MatchesPyTorchAdamWWithClipping) {
   m.w.assign(ref["w0"]);
   m.b.assign(ref["b0"]);
   auto params = nn::parameters<double>(m);
-  Adam<double> adam(params, {.lr = 0.05, .beta1 = 0.8, .beta2 = 0.95, .eps = 1e-6, .weight_decay = 0.1});
+  AdamW<double> adam(params, {.lr = 0.05, .beta1 = 0.8, .beta2 = 0.95, .eps = 1e-6, .weight_decay = 0.1});
   for (int t = 0; t < 6; ++t) {
     const std::string s = std::to_string(t);
     m.w.grad() = ref["gw" + s];

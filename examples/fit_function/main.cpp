@@ -72,7 +72,7 @@ int run(int argc, char** argv) {
   odm::nn::Mlp<float> model({2, hidden, hidden, 1});
   model.reset(rng);
   auto params = odm::nn::parameters<float>(model);
-  odm::optim::Adam<float> adam(params, {.lr = lr, .weight_decay = 1e-4});
+  odm::optim::AdamW<float> adam(params, {.lr = lr, .weight_decay = 1e-4});
 
   // Two graphs over the same parameters: training batches and the held-out set.
   odm::ad::Graph<float> train;

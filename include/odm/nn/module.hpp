@@ -19,10 +19,13 @@ using ad::Param;
 
 // A parameter seen through its slot: name, shape, value, gradient and frozen state, whatever
 // compile-time shape its Param has.
+// row_vector: the Param's type fixes one row (a bias, a LayerNorm gain), so PyTorch would hold
+// it as a 1-D tensor; checkpoints store it with shape [cols].
 template <class S>
 struct NamedParam {
   std::string name;
   ad::Slot<S>* slot;
+  bool row_vector = false;
   Index size() const { return slot->rows * slot->cols; }
   bool frozen() const { return slot->mode == ad::GradMode::none; }
 };
@@ -46,7 +49,10 @@ template <class S, class Module>
 std::vector<NamedParam<S>> parameters(Module& module) {
   std::vector<NamedParam<S>> out;
   for_each_param(module, [&](const std::string& name, auto& p) {
-    out.push_back({name, p.slot()});
+    using P = std::remove_cvref_t<decltype(p)>;
+    static_assert(std::is_same_v<typename P::Scalar, S>,
+                  "odm::nn::parameters<S>: the module holds parameters of another scalar type");
+    out.push_back({name, p.slot(), P::RowsAtCompileTime == 1});
   });
   return out;
 }
