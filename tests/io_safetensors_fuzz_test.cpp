@@ -1,0 +1,216 @@
+// The safetensors reader and checkpoint loader under hostile input: thousands of seeded random
+// mutations of a valid checkpoint, every truncation, header-length lies up to 2^64 - 1 and deep
+// nesting. Each input must end in a clean CheckpointError (model untouched) or a valid load;
+// anything else (another exception, a crash, a sanitizer report, a large allocation) fails.
+// scripts/fuzz_sanitized.sh runs this under AddressSanitizer and UndefinedBehaviorSanitizer.
+#include <atomic>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <new>
+
+#include "odm/io/checkpoint.hpp"
+#include "odm/nn/mlp.hpp"
+#include "odm/optim/adam.hpp"
+#include "support/test_support.hpp"
+
+// The largest single allocation while `g_watch` is on: a lying length must not become a request.
+// Every plain form of new/delete is replaced (aligned ones are left alone), all on malloc/free.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"  // GCC pairs new with free after inlining
+static std::atomic<bool> g_watch{false};
+static std::atomic<std::size_t> g_largest{0};
+static void* watched_malloc(std::size_t n) noexcept {
+  if (g_watch.load(std::memory_order_relaxed) && n > g_largest.load(std::memory_order_relaxed))
+    g_largest.store(n, std::memory_order_relaxed);
+  return std::malloc(n ? n : 1);
+}
+void* operator new(std::size_t n) {
+  if (void* p = watched_malloc(n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept { return watched_malloc(n); }
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept { return watched_malloc(n); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+
+namespace odm::io {
+namespace {
+
+using Bytes = std::vector<std::byte>;
+
+struct Subject {
+  nn::Mlp<float> model{{3, 4, 2}};
+  optim::AdamW<float> adam{nn::parameters<float>(model), {.lr = 0.01}};
+  std::vector<float> snapshot() {
+    std::vector<float> v;
+    for (auto& p : nn::parameters<float>(model)) v.insert(v.end(), p.slot->value, p.slot->value + p.size());
+    for (std::size_t i = 0; i < adam.params().size(); ++i) {
+      const auto& st = adam.state(i);
+      v.insert(v.end(), st.exp_avg.data(), st.exp_avg.data() + st.exp_avg.size());
+      v.push_back(float(st.step));
+    }
+    return v;
+  }
+};
+
+Bytes valid_checkpoint() {
+  Subject s;
+  std::mt19937_64 rng(1);
+  s.model.reset(rng);
+  for (auto& p : nn::parameters<float>(s.model))
+    for (Index i = 0; i < p.size(); ++i) p.slot->grad[i] = float(i % 5) - 2;
+  s.adam.step();
+  const auto path = std::filesystem::temp_directory_path() /
+                    ("odm_fuzz_seed_" + std::to_string(::getpid()) + ".safetensors");
+  save_checkpoint<float>(path.string(), s.model, s.adam, {{"config", "{\"widths\": [3, 4, 2]}"}, {"obs\\n", "\xC3\xA9"}});
+  std::ifstream in(path, std::ios::binary);
+  std::vector<char> c((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::filesystem::remove(path);
+  Bytes b(c.size());
+  std::memcpy(b.data(), c.data(), c.size());
+  return b;
+}
+
+enum class Outcome { refused, loaded };
+
+// Feeds one input to the reader and then to a model + optimizer; checks the rules above.
+Outcome feed(Subject& s, Bytes bytes, const std::string& what) {
+  const auto before = s.snapshot();
+  const std::size_t size = bytes.size();
+  g_largest = 0;
+  g_watch = true;
+  Outcome out = Outcome::loaded;
+  try {
+    const SafetensorsFile f(std::move(bytes), "fuzz");
+    (void)load_checkpoint<float>(f, s.model, s.adam);
+  } catch (const CheckpointError& e) {
+    out = Outcome::refused;
+    if (std::string(e.what()).rfind("fuzz: ", 0) != 0) ADD_FAILURE() << what << ": message " << e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << what << ": not a CheckpointError: " << e.what();
+  }
+  g_watch = false;
+  EXPECT_LE(g_largest.load(), 2 * size + 4096) << what << ": allocated " << g_largest.load();
+  if (out == Outcome::refused) {
+    EXPECT_EQ(s.snapshot(), before) << what << ": a refused load changed the model or optimizer";
+  }
+  return out;
+}
+
+TEST(SafetensorsFuzz, TheSeedFileLoads) {
+  Subject s;
+  EXPECT_EQ(feed(s, valid_checkpoint(), "seed"), Outcome::loaded);
+  EXPECT_EQ(s.adam.state(0).step, 1);
+}
+
+TEST(SafetensorsFuzz, EveryTruncationIsRefused) {
+  const Bytes seed = valid_checkpoint();
+  Subject s;
+  for (std::size_t n = 0; n < seed.size(); ++n)
+    EXPECT_EQ(feed(s, Bytes(seed.begin(), seed.begin() + std::ptrdiff_t(n)), "truncated to " + std::to_string(n)),
+              Outcome::refused);
+  Bytes longer = seed;
+  longer.push_back(std::byte{0});
+  EXPECT_EQ(feed(s, longer, "one byte appended"), Outcome::refused);
+}
+
+TEST(SafetensorsFuzz, HeaderLengthLies) {
+  const Bytes seed = valid_checkpoint();
+  std::uint64_t n;
+  std::memcpy(&n, seed.data(), 8);
+  Subject s;
+  std::vector<std::uint64_t> lies = {0, 1, 2, n - 1, n + 1, n + 8, seed.size() - 8, seed.size() - 7,
+                                     seed.size(), 99'999'999, 100'000'000, 100'000'001, 1ULL << 31,
+                                     1ULL << 32, (1ULL << 32) + n, 1ULL << 63, UINT64_MAX - 7, UINT64_MAX};
+  std::mt19937_64 rng(5);
+  for (int i = 0; i < 200; ++i) lies.push_back(rng() >> (rng() % 64));
+  for (std::uint64_t lie : lies) {
+    if (lie == n) continue;
+    Bytes b = seed;
+    std::memcpy(b.data(), &lie, 8);
+    EXPECT_EQ(feed(s, b, "header length " + std::to_string(lie)), Outcome::refused);
+  }
+}
+
+TEST(SafetensorsFuzz, DeepNestingAnywhere) {
+  Subject s;
+  for (const char* open : {"[", "{", "[{", "{\"a\":"}) {
+    std::string deep;
+    for (int i = 0; i < 20000; ++i) deep += open;
+    for (const std::string& header :
+         {deep, "{\"a\":" + deep, "{\"__metadata__\":" + deep, "{\"__metadata__\":{\"k\":" + deep,
+          "{\"a\":{\"dtype\":" + deep, "{\"a\":{\"dtype\":\"F32\",\"shape\":" + deep,
+          "{\"a\":{\"dtype\":\"F32\",\"shape\":[],\"data_offsets\":" + deep}) {
+      const std::uint64_t n = header.size();
+      std::string file(reinterpret_cast<const char*>(&n), 8);
+      file += header;
+      const auto* p = reinterpret_cast<const std::byte*>(file.data());
+      const Bytes b(p, p + file.size());
+      EXPECT_EQ(feed(s, b, "nesting " + header.substr(0, 40)), Outcome::refused);
+    }
+  }
+}
+
+// Random edits, most of them in the header, where the interesting failures are.
+TEST(SafetensorsFuzz, ThousandsOfSeededMutations) {
+  const Bytes seed = valid_checkpoint();
+  std::uint64_t header_len;
+  std::memcpy(&header_len, seed.data(), 8);
+  const std::size_t header_end = 8 + std::size_t(header_len);
+  static const char* tokens[] = {"{", "}", "[", "]", ",", ":", "\"", "\\", "\\u", "\\ud800", "0", "9",
+                                 "-1", "1e5", "18446744073709551615", "18446744073709551616",
+                                 "\"__metadata__\"", "\"dtype\"", "\"F64\"", "\"shape\"",
+                                 "\"data_offsets\"", " ", "\xFF", "\xC3", "\x01", "null", "true"};
+  std::mt19937_64 rng(20261212);
+  Subject s;
+  int loaded = 0, refused = 0;
+  const int kMutations = 20000;
+  for (int it = 0; it < kMutations; ++it) {
+    Bytes b = seed;
+    const int edits = 1 + int(rng() % 4);
+    for (int e = 0; e < edits && !b.empty(); ++e) {
+      const bool in_header = rng() % 4 != 0;
+      const std::size_t limit = in_header ? std::min(header_end, b.size()) : b.size();
+      const std::size_t at = std::size_t(rng() % limit);
+      switch (rng() % 6) {
+        case 0: b[at] = std::byte(rng()); break;                             // random byte
+        case 1: b[at] ^= std::byte(1u << (rng() % 8)); break;                // bit flip
+        case 2: b.erase(b.begin() + std::ptrdiff_t(at),                      // delete a run
+                        b.begin() + std::ptrdiff_t(std::min(b.size(), at + 1 + rng() % 16))); break;
+        case 3: {                                                            // insert a token
+          const std::string_view t = tokens[rng() % std::size(tokens)];
+          const auto* p = reinterpret_cast<const std::byte*>(t.data());
+          b.insert(b.begin() + std::ptrdiff_t(at), p, p + t.size());
+          break;
+        }
+        case 4:                                                              // digit change
+          for (std::size_t k = at; k < limit; ++k)
+            if (char(b[k]) >= '0' && char(b[k]) <= '9') {
+              b[k] = std::byte('0' + rng() % 10);
+              break;
+            }
+          break;
+        case 5: {                                                            // length field edit
+          std::uint64_t n;
+          std::memcpy(&n, b.data(), std::min<std::size_t>(8, b.size()));
+          n += std::uint64_t(int64_t(rng() % 33) - 16);
+          if (b.size() >= 8) std::memcpy(b.data(), &n, 8);
+          break;
+        }
+      }
+    }
+    (feed(s, std::move(b), "mutation " + std::to_string(it)) == Outcome::loaded ? loaded : refused)++;
+  }
+  // both outcomes occur (a mutation of a float value loads), and refusals dominate
+  EXPECT_GT(loaded, 100);
+  EXPECT_GT(refused, kMutations / 2);
+  std::printf("%d mutations: %d loaded, %d refused cleanly\n", kMutations, loaded, refused);
+}
+
+}  // namespace
+}  // namespace odm::io
