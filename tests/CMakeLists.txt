@@ -66,6 +66,13 @@ add_test(NAME golden.pytorch_reference_is_current
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_golden.sh)
 set_tests_properties(golden.pytorch_reference_is_current PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 
+# Checkpoints open in PyTorch and PyTorch's files open in odm (skipped without torch).
+add_executable(safetensors_interop safetensors_interop.cpp)
+target_link_libraries(safetensors_interop PRIVATE odm::odm odm_warnings)
+add_test(NAME torch.safetensors_interop
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_safetensors_interop.sh $<TARGET_FILE:safetensors_interop>)
+set_tests_properties(torch.safetensors_interop PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
 # The example trainer: a short run must reach a result; bad flags must be refused by name.
 if(TARGET fit_function)
   add_test(NAME example.fit_function_trains
