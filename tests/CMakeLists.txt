@@ -28,6 +28,11 @@ odm_test(nn_attention_test)
 odm_test(optim_test)
 odm_test(readme_example_test)
 odm_test(io_test)
+odm_test(nn_parameters_test)
+odm_test(optim_torch_test)
+odm_test(io_safetensors_test)
+odm_test(io_checkpoint_test)
+odm_test(io_safetensors_fuzz_test)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
@@ -61,6 +66,13 @@ set_tests_properties(consumer.find_package_and_add_subdirectory PROPERTIES TIMEO
 add_test(NAME golden.pytorch_reference_is_current
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_golden.sh)
 set_tests_properties(golden.pytorch_reference_is_current PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# Checkpoints open in PyTorch and PyTorch's files open in odm (skipped without torch).
+add_executable(safetensors_interop safetensors_interop.cpp)
+target_link_libraries(safetensors_interop PRIVATE odm::odm odm_warnings)
+add_test(NAME torch.safetensors_interop
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_safetensors_interop.sh $<TARGET_FILE:safetensors_interop>)
+set_tests_properties(torch.safetensors_interop PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 
 # The example trainer: a short run must reach a result; bad flags must be refused by name.
 if(TARGET fit_function)
