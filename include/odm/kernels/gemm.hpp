@@ -14,6 +14,8 @@
 #include <cstring>
 #include <memory>
 #include <new>
+#include <type_traits>
+#include <utility>
 
 #include "odm/core/eigen.hpp"
 
@@ -39,12 +41,13 @@ struct GemmTile {
 namespace detail {
 
 // One MR x NR tile: c = (accumulate ? c : 0) + sum_k a(:,k) b(k,:). a(i,k) = a[i*ras + k*cas];
-// b is a packed panel, kc rows of NR contiguous values.
-template <class S>
+// b is a packed panel, kc rows of NR contiguous values. MR is a template argument so that the
+// last rows of a matrix (M not a multiple of the tile) get a kernel of exactly their height.
+template <class S, int MR>
 inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
                          const S* __restrict b, S* c, Index ldc, bool accumulate) {
   using V = Simd<S>;
-  constexpr int MR = GemmTile<S>::mr, NR = GemmTile<S>::nr, NV = NR / V::lanes;
+  constexpr int NR = GemmTile<S>::nr, NV = NR / V::lanes;
   // The tile must live in registers: unroll the register loops fully, at any -O level.
   typename V::Packet acc[MR][NV];
 #pragma GCC unroll 16
@@ -71,6 +74,48 @@ inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
     }
 }
 
+// The kernel for a tile of `rows` rows (1 .. MR).
+template <class S>
+using MicroKernel = void (*)(Index, const S*, Index, Index, const S*, S*, Index, bool);
+template <class S, int... R>
+inline MicroKernel<S> kernel_for_rows(int rows, std::integer_sequence<int, R...>) {
+  static constexpr MicroKernel<S> table[] = {&micro_kernel<S, R + 1>...};
+  return table[rows - 1];
+}
+template <class S>
+inline MicroKernel<S> kernel_for_rows(int rows) {
+  return kernel_for_rows<S>(rows, std::make_integer_sequence<int, GemmTile<S>::mr>{});
+}
+
+#if defined(__AVX512F__)
+// out[k * ldo + j] = in[j * ldi + k] for a 16 x 16 block of floats, in registers: three rounds
+// of shuffles (pairs, quads, 128-bit lanes) instead of 256 scalar moves with strided stores.
+inline void transpose_16x16(const float* in, Index ldi, float* out, Index ldo) {
+  __m512 r[16], t[16];
+  for (int j = 0; j < 16; ++j) r[j] = _mm512_loadu_ps(in + j * ldi);
+  for (int j = 0; j < 16; j += 2) {
+    t[j] = _mm512_unpacklo_ps(r[j], r[j + 1]);
+    t[j + 1] = _mm512_unpackhi_ps(r[j], r[j + 1]);
+  }
+  for (int j = 0; j < 16; j += 4) {
+    r[j] = _mm512_shuffle_ps(t[j], t[j + 2], _MM_SHUFFLE(1, 0, 1, 0));
+    r[j + 1] = _mm512_shuffle_ps(t[j], t[j + 2], _MM_SHUFFLE(3, 2, 3, 2));
+    r[j + 2] = _mm512_shuffle_ps(t[j + 1], t[j + 3], _MM_SHUFFLE(1, 0, 1, 0));
+    r[j + 3] = _mm512_shuffle_ps(t[j + 1], t[j + 3], _MM_SHUFFLE(3, 2, 3, 2));
+  }
+  for (int h = 0; h < 16; h += 8)
+    for (int j = 0; j < 4; ++j) {
+      t[h + j] = _mm512_shuffle_f32x4(r[h + j], r[h + j + 4], 0x88);
+      t[h + j + 4] = _mm512_shuffle_f32x4(r[h + j], r[h + j + 4], 0xdd);
+    }
+  for (int j = 0; j < 8; ++j) {
+    r[j] = _mm512_shuffle_f32x4(t[j], t[j + 8], 0x88);
+    r[j + 8] = _mm512_shuffle_f32x4(t[j], t[j + 8], 0xdd);
+  }
+  for (int k = 0; k < 16; ++k) _mm512_storeu_ps(out + k * ldo, r[k]);
+}
+#endif
+
 // Pack B(pc:pc+kc, jc:jc+nc) into panels of NR columns, zero-padded: panel p holds kc rows of NR.
 template <class S>
 inline void pack_b(Index kc, Index nc, const S* B, Index rbs, Index cbs, S* dst) {
@@ -84,12 +129,21 @@ inline void pack_b(Index kc, Index nc, const S* B, Index rbs, Index cbs, S* dst)
         std::fill(panel + k * NR + nr, panel + (k + 1) * NR, S(0));
       }
     } else {  // columns of B are rows in memory: read each sequentially
+      Index k0 = 0;
+#if defined(__AVX512F__)
+      if constexpr (std::is_same_v<S, float> && NR % 16 == 0) {
+        if (rbs == 1 && nr == NR)  // whole 16 x 16 blocks through registers
+          for (; k0 + 16 <= kc; k0 += 16)
+            for (Index j = 0; j < NR; j += 16)
+              transpose_16x16(B + (jr + j) * cbs + k0, cbs, panel + k0 * NR + j, NR);
+      }
+#endif
       for (Index j = 0; j < NR; ++j) {
         if (j < nr) {
           const S* src = B + (jr + j) * cbs;
-          for (Index k = 0; k < kc; ++k) panel[k * NR + j] = src[k * rbs];
+          for (Index k = k0; k < kc; ++k) panel[k * NR + j] = src[k * rbs];
         } else {
-          for (Index k = 0; k < kc; ++k) panel[k * NR + j] = S(0);
+          for (Index k = k0; k < kc; ++k) panel[k * NR + j] = S(0);
         }
       }
     }
@@ -184,7 +238,6 @@ void gemm_serial(Index M, Index N, Index K, const S* A, Index lda, Trans ta, con
 
   S* packed_b = detail::pack_buffer<S>();
   alignas(64) S tile[MR * NR];
-  alignas(64) S a_pad[MR * Tile::kc];
   for (Index jc = 0; jc < N; jc += Tile::nc) {
     const Index nc = std::min(Tile::nc, N - jc);
     for (Index pc = 0; pc < K; pc += Tile::kc) {
@@ -194,21 +247,18 @@ void gemm_serial(Index M, Index N, Index K, const S* A, Index lda, Trans ta, con
       for (Index ir = 0; ir < M; ir += MR) {
         const Index mr = std::min<Index>(MR, M - ir);
         const S* a = A + ir * ras + pc * cas;
-        Index a_rs = ras, a_cs = cas;
-        if (mr < MR) {  // last rows: copy into a zero-padded block so the kernel reads no further
-          for (Index k = 0; k < kc; ++k)
-            for (Index i = 0; i < MR; ++i) a_pad[k * MR + i] = i < mr ? a[i * ras + k * cas] : S(0);
-          a = a_pad;
-          a_rs = 1;
-          a_cs = MR;
-        }
+        const detail::MicroKernel<S> tail = mr == MR ? nullptr : detail::kernel_for_rows<S>(int(mr));
         for (Index jr = 0; jr < nc; jr += NR) {
           const Index nr = std::min<Index>(NR, nc - jr);
           S* c = C + ir * ldc + jc + jr;
-          if (mr == MR && nr == NR) {
-            detail::micro_kernel(kc, a, a_rs, a_cs, packed_b + jr * kc, c, ldc, add);
-          } else {
-            detail::micro_kernel(kc, a, a_rs, a_cs, packed_b + jr * kc, tile, NR, false);
+          S* out = nr == NR ? c : tile;  // last columns: compute a whole tile aside, keep nr
+          const Index ldo = nr == NR ? ldc : NR;
+          const bool add_out = nr == NR && add;
+          if (!tail)
+            detail::micro_kernel<S, MR>(kc, a, ras, cas, packed_b + jr * kc, out, ldo, add_out);
+          else
+            tail(kc, a, ras, cas, packed_b + jr * kc, out, ldo, add_out);
+          if (nr < NR) {
             for (Index i = 0; i < mr; ++i)
               for (Index j = 0; j < nr; ++j)
                 c[i * ldc + j] = add ? c[i * ldc + j] + tile[i * NR + j] : tile[i * NR + j];
