@@ -68,7 +68,8 @@ INSTANTIATE_TEST_SUITE_P(
                       std::tuple<Index, Index, Index>{37, 70, 300}, std::tuple<Index, Index, Index>{24, 600, 20},
                       std::tuple<Index, Index, Index>{128, 128, 1280}, std::tuple<Index, Index, Index>{0, 4, 4},
                       std::tuple<Index, Index, Index>{4, 0, 4}, std::tuple<Index, Index, Index>{4, 4, 0},
-                      std::tuple<Index, Index, Index>{7, 3, 200000}));
+                      std::tuple<Index, Index, Index>{7, 3, 200000}, std::tuple<Index, Index, Index>{20, 100, 300},
+                      std::tuple<Index, Index, Index>{12, 530, 48}, std::tuple<Index, Index, Index>{25, 64, 16}));
 
 TEST(Gemm, LeadingDimensionsLargerThanTheMatrix) {
   // C is a 3x4 block of a 3x10 buffer; A and B are blocks of wider buffers.

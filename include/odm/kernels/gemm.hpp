@@ -41,11 +41,12 @@ struct GemmTile {
 namespace detail {
 
 // One MR x NR tile: c = (accumulate ? c : 0) + sum_k a(:,k) b(k,:). a(i,k) = a[i*ras + k*cas];
-// b is a packed panel, kc rows of NR contiguous values. MR is a template argument so that the
+// b holds kc rows of NR contiguous values, bs apart (NR for a packed panel, or B's own row stride
+// when B is read in place). MR is a template argument so that the
 // last rows of a matrix (M not a multiple of the tile) get a kernel of exactly their height.
 template <class S, int MR>
 inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
-                         const S* __restrict b, S* c, Index ldc, bool accumulate) {
+                         const S* __restrict b, Index bs, S* c, Index ldc, bool accumulate) {
   using V = Simd<S>;
   constexpr int NR = GemmTile<S>::nr, NV = NR / V::lanes;
   // The tile must live in registers: unroll the register loops fully, at any -O level.
@@ -57,7 +58,7 @@ inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
   for (Index k = 0; k < kc; ++k) {
     typename V::Packet bv[NV];
 #pragma GCC unroll 4
-    for (int j = 0; j < NV; ++j) bv[j] = V::load(b + k * NR + j * V::lanes);
+    for (int j = 0; j < NV; ++j) bv[j] = V::load(b + k * bs + j * V::lanes);
 #pragma GCC unroll 16
     for (int i = 0; i < MR; ++i) {
       const auto av = V::set1(a[i * ras + k * cas]);
@@ -76,7 +77,7 @@ inline void micro_kernel(Index kc, const S* __restrict a, Index ras, Index cas,
 
 // The kernel for a tile of `rows` rows (1 .. MR).
 template <class S>
-using MicroKernel = void (*)(Index, const S*, Index, Index, const S*, S*, Index, bool);
+using MicroKernel = void (*)(Index, const S*, Index, Index, const S*, Index, S*, Index, bool);
 template <class S, int... R>
 inline MicroKernel<S> kernel_for_rows(int rows, std::integer_sequence<int, R...>) {
   static constexpr MicroKernel<S> table[] = {&micro_kernel<S, R + 1>...};
@@ -238,12 +239,21 @@ void gemm_serial(Index M, Index N, Index K, const S* A, Index lda, Trans ta, con
 
   S* packed_b = detail::pack_buffer<S>();
   alignas(64) S tile[MR * NR];
+  // With few rows and B's rows contiguous, packing B costs more than reading it in place: each
+  // panel is read at most twice (M <= 2 MR). Only a last, narrower panel is packed (zero-padded).
+  const bool direct_b = tb == Trans::no && M <= 2 * MR;
   for (Index jc = 0; jc < N; jc += Tile::nc) {
     const Index nc = std::min(Tile::nc, N - jc);
     for (Index pc = 0; pc < K; pc += Tile::kc) {
       const Index kc = std::min(Tile::kc, K - pc);
       const bool add = accumulate || pc > 0;
-      detail::pack_b(kc, nc, B + pc * rbs + jc * cbs, rbs, cbs, packed_b);
+      const S* b_block = B + pc * rbs + jc * cbs;
+      if (!direct_b) {
+        detail::pack_b(kc, nc, b_block, rbs, cbs, packed_b);
+      } else if (nc % NR != 0) {
+        const Index last = nc - nc % NR;
+        detail::pack_b(kc, nc - last, b_block + last * cbs, rbs, cbs, packed_b + last * kc);
+      }
       for (Index ir = 0; ir < M; ir += MR) {
         const Index mr = std::min<Index>(MR, M - ir);
         const S* a = A + ir * ras + pc * cas;
@@ -254,10 +264,13 @@ void gemm_serial(Index M, Index N, Index K, const S* A, Index lda, Trans ta, con
           S* out = nr == NR ? c : tile;  // last columns: compute a whole tile aside, keep nr
           const Index ldo = nr == NR ? ldc : NR;
           const bool add_out = nr == NR && add;
+          const bool in_place = direct_b && nr == NR;
+          const S* b = in_place ? b_block + jr : packed_b + jr * kc;
+          const Index bs = in_place ? rbs : NR;
           if (!tail)
-            detail::micro_kernel<S, MR>(kc, a, ras, cas, packed_b + jr * kc, out, ldo, add_out);
+            detail::micro_kernel<S, MR>(kc, a, ras, cas, b, bs, out, ldo, add_out);
           else
-            tail(kc, a, ras, cas, packed_b + jr * kc, out, ldo, add_out);
+            tail(kc, a, ras, cas, b, bs, out, ldo, add_out);
           if (nr < NR) {
             for (Index i = 0; i < mr; ++i)
               for (Index j = 0; j < nr; ++j)
