@@ -163,7 +163,10 @@ class Mask {
   template <class D>
   void assign(const Eigen::DenseBase<D>& v) const {
     detail::check_assign_shape("odm::ad::Mask", rows_, cols_, v);
-    values() = v.template cast<bool>();
+    // Element by element: masks are small, and Eigen's packet copy of a tiny fixed-size bool
+    // array trips GCC 12's -Warray-bounds on a branch that never runs.
+    for (Index i = 0; i < rows_; ++i)
+      for (Index j = 0; j < cols_; ++j) data_[i * cols_ + j] = bool(v.derived().coeff(i, j));
   }
 
  private:
