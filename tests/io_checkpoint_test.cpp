@@ -103,6 +103,8 @@ TEST(Checkpoint, LayoutIsAPyTorchStateDict) {
   EXPECT_EQ(f.find("optim.linears.1.bias.exp_avg_sq")->shape, (std::vector<std::uint64_t>{2}));
   EXPECT_EQ(*f.find_metadata("optim.kind"), "AdamW");
   EXPECT_EQ(*f.find_metadata("optim.linears.0.weight.step"), "1");
+  EXPECT_EQ(*f.find_metadata("optim.hyperparameters"),
+            "lr 0.01 beta1 0.9 beta2 0.999 eps 1e-08 weight_decay 0.01");
   EXPECT_EQ(f.tensors().size(), 6u * 3);
   // a model alone loads from it, ignoring the optimizer's tensors
   Trainer<float> b(3);
@@ -209,6 +211,20 @@ TEST(Checkpoint, OptimizerStateErrorsLeaveEverythingUntouched) {
   EXPECT_NE(e.find("metadata 'optim.norms.0.bias.step' is '2x', not a step count"), std::string::npos) << e;
   EXPECT_EQ(values_of(b.model), before);
   EXPECT_EQ(b.adam.state("linears.0.weight").step, 0);
+}
+
+TEST(Checkpoint, NumbersInMetadataRoundTripExactly) {
+  const std::vector<double> stats = {0.1, -1e-300, 12345.678901234567, 0, 5e-324, 1.7976931348623157e308};
+  nn::Mlp<float> m({2, 2});
+  const std::string path = scratch("numbers.safetensors");
+  save_checkpoint<float>(path, m, {{"obs_norm.mean", encode_numbers(stats)}, {"steps", "1000000"}});
+  const Metadata meta = load_checkpoint<float>(path, m);
+  EXPECT_EQ(decode_numbers(meta, "obs_norm.mean"), stats);
+  EXPECT_EQ(decode_numbers(meta, "steps"), std::vector<double>{1e6});
+  EXPECT_TRUE(decode_numbers({{"e", ""}}, "e").empty());
+  EXPECT_NE(error_of([&] { decode_numbers(meta, "obs_norm.var"); }).find("no key 'obs_norm.var'"), std::string::npos);
+  EXPECT_NE(error_of([&] { decode_numbers({{"k", "1 2x"}}, "k"); }).find("'k': not a list of numbers at character 2"),
+            std::string::npos);
 }
 
 TEST(Checkpoint, ReservedNamesAreRefusedOnSave) {

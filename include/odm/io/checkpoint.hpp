@@ -3,7 +3,8 @@
 //
 //   parameters     "<name>"                 (F32 for a float model, F64 for double)
 //   optimizer      "optim.<name>.exp_avg", "optim.<name>.exp_avg_sq"     (torch's names)
-//                  metadata "optim.kind" (Adam or AdamW), "optim.steps", "optim.<name>.step"
+//                  metadata "optim.kind" (Adam or AdamW), "optim.steps", "optim.<name>.step",
+//                  "optim.hyperparameters" (recorded, not restored)
 //   your metadata  any other keys (config, normaliser statistics, counters), as strings
 //
 // A parameter whose type fixes one row (a bias, a LayerNorm gain) is stored 1-D, as PyTorch
@@ -14,6 +15,7 @@
 // (rounding to float where it narrows) for moving between a double and a float model.
 #pragma once
 
+#include <charconv>
 #include <concepts>
 #include <map>
 #include <string>
@@ -38,10 +40,47 @@ template <class O>
 concept CheckpointableOptimizer = requires(O& o, const O& c) {
   { O::kind } -> std::convertible_to<std::string_view>;
   c.params();
+  c.options();
   c.state(std::size_t{0});
   { c.steps() } -> std::convertible_to<long>;
   o.restore_steps(0L);
 };
+
+// Numbers as metadata text (normaliser statistics, counters): shortest form that reads back
+// exactly, separated by spaces.
+inline std::string encode_numbers(const std::vector<double>& values) {
+  std::string out;
+  char buf[32];
+  for (std::size_t i = 0; i < values.size(); ++i) {
+    const auto r = std::to_chars(buf, buf + sizeof buf, values[i]);
+    if (i) out.push_back(' ');
+    out.append(buf, r.ptr);
+  }
+  return out;
+}
+
+// The numbers under metadata[key]; CheckpointError naming the key if it is missing or malformed.
+inline std::vector<double> decode_numbers(const Metadata& metadata, const std::string& key) {
+  const auto it = metadata.find(key);
+  if (it == metadata.end()) throw CheckpointError("checkpoint metadata has no key '" + key + "'");
+  std::vector<double> out;
+  const std::string& s = it->second;
+  std::size_t at = 0;
+  while (at < s.size()) {
+    if (s[at] == ' ') {
+      ++at;
+      continue;
+    }
+    double v = 0;
+    const auto r = std::from_chars(s.data() + at, s.data() + s.size(), v);
+    if (r.ec != std::errc() || (r.ptr != s.data() + s.size() && *r.ptr != ' '))
+      throw CheckpointError("checkpoint metadata '" + key + "': not a list of numbers at character " +
+                            std::to_string(at));
+    out.push_back(v);
+    at = std::size_t(r.ptr - s.data());
+  }
+  return out;
+}
 
 namespace detail {
 
@@ -137,6 +176,12 @@ void save_impl(const std::string& path, const std::vector<nn::NamedParam<S>>& pa
   if constexpr (!std::is_same_v<Optimizer, void>) {
     meta.emplace_back("optim.kind", Optimizer::kind);
     meta.emplace_back("optim.steps", std::to_string(opt->steps()));
+    // recorded for people, not restored: the code that builds the optimizer owns them
+    const auto& h = opt->options();
+    meta.emplace_back("optim.hyperparameters",
+                      "lr " + encode_numbers({h.lr}) + " beta1 " + encode_numbers({h.beta1}) +
+                          " beta2 " + encode_numbers({h.beta2}) + " eps " + encode_numbers({h.eps}) +
+                          " weight_decay " + encode_numbers({h.weight_decay}));
     const auto& ps = opt->params();
     for (std::size_t i = 0; i < ps.size(); ++i) {
       const auto& st = opt->state(i);
