@@ -110,11 +110,12 @@ TEST(Initialize, OdmRuleInOneLineLeavesOthersAlone) {
   }
 }
 
-TEST(Initialize, TorchDefaultReproducesLinearReset) {
+TEST(Initialize, TorchDefaultReproducesLayerResets) {
   Mlp<double> a({4, 6, 3}), b({4, 6, 3});
   std::mt19937_64 r1(9), r2(9);
-  a.reset(r1);  // Linear::reset is nn.Linear's default, weight then bias, layer by layer
-  initialize(b, r2, {{"linears.*", Init::torch_default()}});
+  a.reset(r1);  // nn.Linear's default (weight then bias, layer by layer) and LayerNorm's 1 and 0
+  b.visit([](std::string_view, auto& layer) { layer.weight.value().setConstant(5.0); });
+  initialize(b, r2, Init::torch_default());
   auto pa = parameters<double>(a), pb = parameters<double>(b);
   ASSERT_EQ(pa.size(), pb.size());
   for (std::size_t i = 0; i < pa.size(); ++i)
@@ -142,7 +143,7 @@ TEST(Initialize, ErrorsNameThePatternAndChangeNothing) {
   EXPECT_EQ(p.hidden0.weight.value().cwiseAbs().maxCoeff(), 0.0);
   LonelyBias lonely;
   const std::string e2 = error_of([&] { initialize(lonely, rng, Init::torch_default()); });
-  EXPECT_NE(e2.find("sibling matrix 'weight'"), std::string::npos) << e2;
+  EXPECT_NE(e2.find("no PyTorch default for 'bias'"), std::string::npos) << e2;
 }
 
 TEST(Parameters, CountAndTrainableCount) {

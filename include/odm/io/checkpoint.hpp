@@ -19,6 +19,7 @@
 #include <concepts>
 #include <map>
 #include <string>
+#include <unordered_set>
 #include <vector>
 
 #include "odm/io/safetensors.hpp"
@@ -225,19 +226,16 @@ Metadata load_impl(const SafetensorsFile& f, const std::vector<nn::NamedParam<S>
     }
   }
   if (!o.allow_extra) {
+    std::unordered_set<std::string_view> expected;
+    for (const Copy<S>& c : copies) expected.insert(c.tensor->name);
+    for (const Restore& r : restores) {
+      expected.insert(r.m->name);
+      expected.insert(r.v->name);
+    }
     for (const TensorInfo& t : f.tensors()) {
       const bool optim = starts_with(t.name, kOptimPrefix);
       if (optim && std::is_same_v<Optimizer, void>) continue;  // loading the model alone
-      bool known = false;
-      if (!optim) {
-        for (const auto& p : params) known = known || p.name == t.name;
-      } else if constexpr (!std::is_same_v<Optimizer, void>) {
-        for (const auto& p : opt->params()) {
-          const std::string base = std::string(kOptimPrefix) + p.name;
-          known = known || t.name == base + ".exp_avg" || t.name == base + ".exp_avg_sq";
-        }
-      }
-      if (!known)
+      if (!expected.count(t.name))
         throw CheckpointError(f.source() + ": unexpected tensor '" + t.name + "' (not a" +
                               (optim ? "n optimizer state of this optimizer" : " parameter of this model") +
                               "; LoadOptions::allow_extra ignores it)");

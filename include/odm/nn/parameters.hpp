@@ -27,8 +27,9 @@ struct Init {
   Kind kind = Kind::torch_default;
   double a = 0, b = 0;
 
-  // nn.Linear's default (kaiming_uniform with a = sqrt(5)): a matrix W (out x in) gets
-  // U(+-1/sqrt(in)); a "bias" gets U(+-1/sqrt(in)) of its sibling "weight".
+  // PyTorch's default for nn.Linear and nn.LayerNorm: a matrix W (out x in) gets
+  // U(+-1/sqrt(in)) (kaiming_uniform, a = sqrt 5), a "bias" beside it U(+-1/sqrt(in)); a
+  // row-vector "weight" (a gain) 1 and its "bias" 0. Other layers (embeddings) name their own.
   static Init torch_default() { return {Kind::torch_default, 0, 0}; }
   // torch.nn.init.orthogonal_(W, gain).
   static Init orthogonal(double gain = 1.0) { return {Kind::orthogonal, gain, 0}; }
@@ -93,19 +94,25 @@ inline double fan_in_bound(Index fan_in) {
   return 1.0 / std::sqrt(double(fan_in > 0 ? fan_in : 1));
 }
 
-// The bound nn.Linear's default uses for parameter i: a bias takes its sibling weight's inputs.
-inline double torch_default_bound(const std::vector<ParamShape>& shapes, std::size_t i) {
+// What torch's default does to parameter i, as Init::uniform(+-bound) or Init::constant:
+//   a matrix "weight" (nn.Linear, out x in)       U(+-1/sqrt(in))
+//   a "bias" beside such a weight                 U(+-1/sqrt(in)) of that weight
+//   a row-vector "weight" (nn.LayerNorm's gain)   1
+//   a "bias" beside a row-vector weight           0
+inline Init torch_default_for(const std::vector<ParamShape>& shapes, std::size_t i) {
   const std::string& name = shapes[i].name;
-  const std::string_view leaf =
-      std::string_view(name).substr(name.rfind('.') == std::string::npos ? 0 : name.rfind('.') + 1);
-  if (leaf == "bias") {
-    const std::string sibling = name.substr(0, name.size() - 4) + "weight";
+  const std::size_t dot = name.rfind('.');
+  const std::string prefix = dot == std::string::npos ? "" : name.substr(0, dot + 1);
+  const std::string leaf = name.substr(prefix.size());
+  if (!shapes[i].row_vector) return Init::uniform(fan_in_bound(shapes[i].cols));
+  if (leaf == "weight") return Init::constant(1.0);
+  if (leaf == "bias")
     for (const auto& s : shapes)
-      if (s.name == sibling && !s.row_vector) return fan_in_bound(s.cols);
-    throw ValueError("odm::nn::initialize: torch_default for '" + name +
-                     "' needs a sibling matrix '" + sibling + "' to take its fan-in from");
-  }
-  return fan_in_bound(shapes[i].cols);
+      if (s.name == prefix + "weight")
+        return s.row_vector ? Init::constant(0.0) : Init::uniform(fan_in_bound(s.cols));
+  throw ValueError("odm::nn::initialize: no PyTorch default for '" + name +
+                   "' (torch_default knows a matrix weight, and a row-vector weight or bias "
+                   "beside a weight)");
 }
 }  // namespace detail
 
@@ -127,17 +134,19 @@ void initialize(Module& module, std::mt19937_64& rng, const std::vector<InitRule
       throw ValueError("odm::nn::initialize: pattern '" + rules[r].pattern +
                        "' matches no parameter");
   }
-  std::vector<double> bounds(shapes.size(), 0.0);  // checked before any value changes
+  std::vector<Init> plan(shapes.size());  // resolved before any value changes
   for (std::size_t i = 0; i < shapes.size(); ++i)
-    if (chosen[i] >= 0 && rules[std::size_t(chosen[i])].init.kind == Init::Kind::torch_default)
-      bounds[i] = detail::torch_default_bound(shapes, i);
+    if (chosen[i] >= 0) {
+      plan[i] = rules[std::size_t(chosen[i])].init;
+      if (plan[i].kind == Init::Kind::torch_default) plan[i] = detail::torch_default_for(shapes, i);
+    }
   std::size_t i = 0;
   for_each_param(module, [&](const std::string&, auto& p) {
     const std::size_t k = i++;
     if (chosen[k] < 0) return;
-    const Init& in = rules[std::size_t(chosen[k])].init;
+    const Init& in = plan[k];
     switch (in.kind) {
-      case Init::Kind::torch_default: init::uniform(p, -bounds[k], bounds[k], rng); break;
+      case Init::Kind::torch_default: break;  // resolved above
       case Init::Kind::orthogonal: init::orthogonal(p, in.a, rng); break;
       case Init::Kind::uniform: init::uniform(p, in.a, in.b, rng); break;
       case Init::Kind::normal: init::normal(p, in.a, in.b, rng); break;
