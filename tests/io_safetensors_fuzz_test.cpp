@@ -156,6 +156,27 @@ TEST(SafetensorsFuzz, DeepNestingAnywhere) {
   }
 }
 
+// The index grows with the header, never past a small multiple of it: the worst case is many
+// minimal entries (about 50 header bytes each, an 80-byte TensorInfo, vector doubling).
+TEST(SafetensorsFuzz, ManyTinyEntriesStayWithinAMultipleOfTheFile) {
+  std::string header = "{";
+  for (int i = 0; i < 20000; ++i)
+    header += (i ? ",\"" : "\"") + std::to_string(i) + "\":{\"dtype\":\"U8\",\"shape\":[0],\"data_offsets\":[0,0]}";
+  header += "}";
+  const std::uint64_t n = header.size();
+  std::string file(reinterpret_cast<const char*>(&n), 8);
+  file += header;
+  const auto* p = reinterpret_cast<const std::byte*>(file.data());
+  g_largest = 0;
+  g_watch = true;
+  const SafetensorsFile f(Bytes(p, p + file.size()), "tiny");
+  g_watch = false;
+  EXPECT_EQ(f.tensors().size(), 20000u);
+  EXPECT_LE(g_largest.load(), 2 * file.size());
+  std::printf("%zu-byte file of 20000 empty tensors: largest allocation %zu bytes (%.2fx the file)\n",
+              file.size(), g_largest.load(), double(g_largest.load()) / double(file.size()));
+}
+
 // Random edits, most of them in the header, where the interesting failures are.
 TEST(SafetensorsFuzz, ThousandsOfSeededMutations) {
   const Bytes seed = valid_checkpoint();

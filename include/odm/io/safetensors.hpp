@@ -330,7 +330,12 @@ class SafetensorsFile {
   void parse_header(std::string_view header) {
     JsonCursor j(header, source_);
     bool seen_metadata = false;
-    std::unordered_set<std::string> names;
+    // every entry spells "data_offsets": reserving for them avoids the vector's doubling
+    std::size_t entries = 0;
+    for (std::size_t at = header.find("\"data_offsets\""); at != std::string_view::npos;
+         at = header.find("\"data_offsets\"", at + 1))
+      ++entries;
+    tensors_.reserve(entries);
     if (!j.open_empty('{', '}', "at the start of the header")) {
       do {
         std::string name = j.read_string("as a tensor name");
@@ -341,7 +346,6 @@ class SafetensorsFile {
           parse_metadata(j);
           continue;
         }
-        if (!names.insert(name).second) j.fail("tensor '" + name + "' appears twice");
         tensors_.push_back(parse_entry(j, std::move(name)));
       } while (j.next_element('}', "in the header object"));
     }
@@ -404,6 +408,13 @@ class SafetensorsFile {
   }
 
   void check_layout() {
+    std::vector<std::size_t> by_name(tensors_.size());  // duplicates first: they explain overlaps
+    for (std::size_t i = 0; i < by_name.size(); ++i) by_name[i] = i;
+    std::sort(by_name.begin(), by_name.end(),
+              [&](std::size_t a, std::size_t b) { return tensors_[a].name < tensors_[b].name; });
+    for (std::size_t i = 1; i < by_name.size(); ++i)
+      if (tensors_[by_name[i]].name == tensors_[by_name[i - 1]].name)
+        fail("tensor '" + tensors_[by_name[i]].name + "' appears twice");
     const std::uint64_t buffer = bytes_.size() - buffer_start_;
     for (const TensorInfo& t : tensors_) {
       if (t.begin > t.end)
@@ -435,9 +446,7 @@ class SafetensorsFile {
       fail(at > buffer ? "tensors need " + std::to_string(at) + " buffer bytes, the file holds " +
                              std::to_string(buffer) + " (truncated?)"
                        : std::to_string(buffer - at) + " trailing bytes after the last tensor");
-    by_name_ = order;
-    std::sort(by_name_.begin(), by_name_.end(),
-              [&](std::size_t a, std::size_t b) { return tensors_[a].name < tensors_[b].name; });
+    by_name_ = std::move(by_name);
   }
 
   std::vector<std::byte> bytes_;
