@@ -19,6 +19,7 @@
 #include "odm/io/svg_plot.hpp"
 #include "odm/nn/mlp.hpp"
 #include "odm/optim/adam.hpp"
+#include "odm/optim/schedule.hpp"
 
 namespace {
 
@@ -73,6 +74,7 @@ int run(int argc, char** argv) {
   model.reset(rng);
   auto params = odm::nn::parameters<float>(model);
   odm::optim::AdamW<float> adam(params, {.lr = lr, .weight_decay = 1e-4});
+  const odm::optim::CosineWithWarmup schedule{.peak = lr, .warmup = 0, .total = steps};
 
   // Two graphs over the same parameters: training batches and the held-out set.
   odm::ad::Graph<float> train;
@@ -109,7 +111,7 @@ int run(int argc, char** argv) {
     }
     train.forward();
     train.backward(loss);
-    adam.set_lr(lr * 0.5 * (1 + std::cos(M_PI * double(step) / double(steps))));
+    adam.set_lr(schedule(step));
     adam.step();
     const double l = loss.value()(0, 0);
     if (!std::isfinite(l)) {
