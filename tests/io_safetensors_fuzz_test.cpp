@@ -177,6 +177,39 @@ TEST(SafetensorsFuzz, ManyTinyEntriesStayWithinAMultipleOfTheFile) {
               file.size(), g_largest.load(), double(g_largest.load()) / double(file.size()));
 }
 
+// A megabyte-long name or shape costs its own size, not its size times the fields it has.
+TEST(SafetensorsFuzz, HugeNamesAndShapes) {
+  Subject s;
+  const std::string name(1 << 20, 'n');
+  std::string zeros = "[";
+  for (int i = 0; i < 500000; ++i) zeros += i ? ",0" : "0";
+  zeros += "]";
+  for (const std::string& header :
+       {"{\"" + name + "\":{\"dtype\":\"F32\",\"shape\":[0],\"data_offsets\":[0,0]}}",
+        "{\"" + name + "\":{\"dtype\":\"F32\",\"shape\":" + zeros + ",\"data_offsets\":[0,0]}}",
+        "{\"" + name + "\":{\"dtype\":\"F32\",\"shape\":[0],\"data_offsets\":[0,0],\"x\":1}}"}) {
+    const std::uint64_t n = header.size();
+    std::string file(reinterpret_cast<const char*>(&n), 8);
+    file += header;
+    const auto* p = reinterpret_cast<const std::byte*>(file.data());
+    g_largest = 0;
+    g_watch = true;
+    bool refused = false;
+    try {
+      const SafetensorsFile f(Bytes(p, p + file.size()), "huge");
+    } catch (const CheckpointError& e) {
+      refused = true;
+      const std::string m = e.what();
+      EXPECT_TRUE(m.find("shape has more than 64 dimensions") != std::string::npos ||
+                  m.find("unknown field 'x'") != std::string::npos)
+          << m.substr(m.size() - 80);
+    }
+    g_watch = false;
+    EXPECT_LE(g_largest.load(), 2 * file.size());
+    EXPECT_EQ(refused, header != "{\"" + name + "\":{\"dtype\":\"F32\",\"shape\":[0],\"data_offsets\":[0,0]}}");
+  }
+}
+
 // Random edits, most of them in the header, where the interesting failures are.
 TEST(SafetensorsFuzz, ThousandsOfSeededMutations) {
   const Bytes seed = valid_checkpoint();

@@ -185,13 +185,13 @@ TEST(SafetensorsRules, Json) {
 }
 
 TEST(SafetensorsRules, Nesting) {
-  EXPECT_REFUSED(raw(R"({"a":[[[[]]]]})"), "expected '{' in tensor 'a'");
+  EXPECT_REFUSED(raw(R"({"a":[[[[]]]]})"), "tensor 'a': expected '{' for its entry, found '['");
   EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","shape":[[2]],"data_offsets":[0,8]}})", 8),
                  "expected a non-negative integer in the shape");
   EXPECT_REFUSED(raw(R"({"__metadata__":{"k":{"x":"y"}}})"), "expected a string as the value of __metadata__ 'k'");
   EXPECT_REFUSED(raw(R"({"__metadata__":[]})"), "expected '{' for __metadata__");
   std::string deep = "{\"a\":" + std::string(100000, '[') + std::string(100000, ']') + "}";
-  EXPECT_REFUSED(raw(deep), "expected '{' in tensor 'a'");
+  EXPECT_REFUSED(raw(deep), "tensor 'a': expected '{'");
 }
 
 TEST(SafetensorsRules, Numbers) {
@@ -209,19 +209,25 @@ TEST(SafetensorsRules, Numbers) {
   EXPECT_REFUSED(entry("[2]", "[0,8,16]"), "it needs two numbers");
   EXPECT_REFUSED(entry("[4294967296,4294967296,4]", "[0,8]"), "needs more than 2^64 bytes");
   EXPECT_REFUSED(entry("[2]", "[8,0]"), "end before they begin");
+  std::string rank65 = "[";
+  for (int i = 0; i < 65; ++i) rank65 += i ? ",1" : "1";
+  EXPECT_REFUSED(entry(rank65 + "]", "[0,4]"), "tensor 'a': shape has more than 64 dimensions");
+  std::string rank64 = "[2";
+  for (int i = 1; i < 64; ++i) rank64 += ",1";
+  EXPECT_EQ(refusal(entry(rank64 + "]", "[0,8]")), "");
   EXPECT_EQ(refusal(entry("[2]", "[0,8]")), "");  // the control: this one is valid
 }
 
 TEST(SafetensorsRules, Entries) {
   EXPECT_REFUSED(raw(R"({"a":{"dtype":"F31","shape":[2],"data_offsets":[0,8]}})", 8), "unknown dtype 'F31'");
-  EXPECT_REFUSED(raw(R"({"a":{"shape":[2],"data_offsets":[0,8]}})", 8), "tensor 'a' has no dtype");
-  EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","data_offsets":[0,8]}})", 8), "tensor 'a' has no shape");
-  EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","shape":[2]}})", 8), "tensor 'a' has no data_offsets");
-  EXPECT_REFUSED(raw(R"({"a":{}})"), "tensor 'a' has no dtype");
+  EXPECT_REFUSED(raw(R"({"a":{"shape":[2],"data_offsets":[0,8]}})", 8), "tensor 'a': has no dtype");
+  EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","data_offsets":[0,8]}})", 8), "tensor 'a': has no shape");
+  EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","shape":[2]}})", 8), "tensor 'a': has no data_offsets");
+  EXPECT_REFUSED(raw(R"({"a":{}})"), "tensor 'a': has no dtype");
   EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","dtype":"F32","shape":[2],"data_offsets":[0,8]}})", 8),
-                 "'dtype' appears twice");
+                 "tensor 'a': 'dtype' appears twice");
   EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","shape":[2],"data_offsets":[0,8],"extra":1}})", 8),
-                 "unknown field 'extra' in tensor 'a'");
+                 "tensor 'a': unknown field 'extra'");
   EXPECT_REFUSED(raw(R"({"a":{"dtype":"F32","shape":[3],"data_offsets":[0,8]}})", 8),
                  "tensor 'a': F32 [3] needs 12 bytes, data_offsets give 8");
 }

@@ -8,7 +8,8 @@
 // rename, fsync of the directory), so a crash leaves the old file or the new one, never half.
 //
 // The reader trusts nothing: header length capped at 100,000,000 bytes and within the file,
-// strict JSON, known dtypes, integer shapes and offsets with overflow checks, numel x dtype size
+// strict JSON, known dtypes, integer shapes (at most 64 dimensions) and offsets with overflow
+// checks, numel x dtype size
 // equal to the byte range, ranges contiguous from 0 with no holes or overlaps, the last one ending
 // at the end of the file, no duplicate names. It allocates the file's size plus an index of the
 // header (a small multiple of the header, itself within the file), never what a length field
@@ -240,6 +241,8 @@ struct TensorInfo {
 };
 
 inline constexpr std::uint64_t kMaxHeaderBytes = 100'000'000;  // the reference reader's cap
+// More dimensions than any real tensor has; a cap keeps a shape's index to its header text.
+inline constexpr std::size_t kMaxRank = 64;
 
 class SafetensorsFile {
  public:
@@ -365,45 +368,47 @@ class SafetensorsFile {
   }
 
   TensorInfo parse_entry(JsonCursor& j, std::string name) {
-    const std::string ctx = "in tensor '" + name + "'";
     TensorInfo t{std::move(name), Dtype::U8, {}, 0, 0};
+    j.set_subject(t.name);  // errors below start with "tensor '<name>': " (built only on failure)
     bool has_dtype = false, has_shape = false, has_offsets = false;
-    if (j.open_empty('{', '}', ctx.c_str())) j.fail("tensor '" + t.name + "' has no dtype");
+    if (j.open_empty('{', '}', "for its entry")) j.fail("has no dtype");
     do {
-      const std::string field = j.read_string(("as a field name " + ctx).c_str());
-      j.expect(':', ("after a field name " + ctx).c_str());
+      const std::string field = j.read_string("as a field name");
+      j.expect(':', "after a field name");
       if (field == "dtype") {
-        if (has_dtype) j.fail("'dtype' appears twice " + ctx);
+        if (has_dtype) j.fail("'dtype' appears twice");
         has_dtype = true;
-        const std::string d = j.read_string(("as the dtype " + ctx).c_str());
+        const std::string d = j.read_string("as the dtype");
         bool known = false;
         for (const auto& [dt, dn] : kDtypeNames)
           if (dn == d) t.dtype = dt, known = true;
-        if (!known) j.fail("unknown dtype '" + d + "' " + ctx);
+        if (!known) j.fail("unknown dtype '" + d + "'");
       } else if (field == "shape") {
-        if (has_shape) j.fail("'shape' appears twice " + ctx);
+        if (has_shape) j.fail("'shape' appears twice");
         has_shape = true;
-        if (!j.open_empty('[', ']', ("for the shape " + ctx).c_str())) {
+        if (!j.open_empty('[', ']', "for the shape")) {
           do {
-            t.shape.push_back(j.read_uint64(("in the shape " + ctx).c_str()));
-          } while (j.next_element(']', ("in the shape " + ctx).c_str()));
+            if (t.shape.size() == kMaxRank)
+              j.fail("shape has more than " + std::to_string(kMaxRank) + " dimensions");
+            t.shape.push_back(j.read_uint64("in the shape"));
+          } while (j.next_element(']', "in the shape"));
         }
       } else if (field == "data_offsets") {
-        if (has_offsets) j.fail("'data_offsets' appears twice " + ctx);
+        if (has_offsets) j.fail("'data_offsets' appears twice");
         has_offsets = true;
-        const std::string c = "in data_offsets " + ctx;
-        j.expect('[', c.c_str());
-        t.begin = j.read_uint64(c.c_str());
-        j.expect(',', (c + " (it needs two numbers)").c_str());
-        t.end = j.read_uint64(c.c_str());
-        j.expect(']', (c + " (it needs two numbers)").c_str());
+        j.expect('[', "for data_offsets");
+        t.begin = j.read_uint64("in data_offsets");
+        j.expect(',', "in data_offsets (it needs two numbers)");
+        t.end = j.read_uint64("in data_offsets");
+        j.expect(']', "in data_offsets (it needs two numbers)");
       } else {
-        j.fail("unknown field '" + field + "' " + ctx);
+        j.fail("unknown field '" + field + "'");
       }
-    } while (j.next_element('}', ctx.c_str()));
-    if (!has_dtype) j.fail("tensor '" + t.name + "' has no dtype");
-    if (!has_shape) j.fail("tensor '" + t.name + "' has no shape");
-    if (!has_offsets) j.fail("tensor '" + t.name + "' has no data_offsets");
+    } while (j.next_element('}', "in its entry"));
+    if (!has_dtype) j.fail("has no dtype");
+    if (!has_shape) j.fail("has no shape");
+    if (!has_offsets) j.fail("has no data_offsets");
+    j.set_subject({});
     return t;
   }
 

@@ -28,8 +28,11 @@ class JsonCursor {
   JsonCursor(std::string_view text, std::string source) : text_(text), source_(std::move(source)) {}
 
   [[noreturn]] void fail(const std::string& what) const {
-    throw CheckpointError(source_ + ": header byte " + std::to_string(pos_) + ": " + what);
+    throw CheckpointError(source_ + ": header byte " + std::to_string(pos_) + ": " +
+                          (subject_.empty() ? "" : "tensor '" + std::string(subject_) + "': ") + what);
   }
+  // The tensor whose entry is being read, named in errors ("" for none); must outlive its use.
+  void set_subject(std::string_view name) { subject_ = name; }
 
   void skip_space() {
     while (pos_ < text_.size() && (text_[pos_] == ' ' || text_[pos_] == '\t' ||
@@ -209,6 +212,7 @@ class JsonCursor {
 
   std::string_view text_;
   std::string source_;
+  std::string_view subject_;
   std::size_t pos_ = 0;
 };
 
