@@ -9,9 +9,8 @@
 //
 // The reader trusts nothing: header length capped at 100,000,000 bytes and within the file,
 // strict JSON, known dtypes, integer shapes (at most 64 dimensions) and offsets with overflow
-// checks, numel x dtype size
-// equal to the byte range, ranges contiguous from 0 with no holes or overlaps, the last one ending
-// at the end of the file, no duplicate names. It allocates the file's size plus an index of the
+// checks, numel x dtype size equal to the byte range, ranges contiguous from 0 with no holes or
+// overlaps, the last one ending at the end of the file, no duplicate names. It allocates the file's size plus an index of the
 // header (a small multiple of the header, itself within the file), never what a length field
 // claims. Every problem throws CheckpointError naming the file and what is wrong.
 #pragma once
