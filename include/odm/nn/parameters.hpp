@@ -10,7 +10,6 @@
 
 #include <cmath>
 #include <cstddef>
-#include <initializer_list>
 #include <random>
 #include <string>
 #include <string_view>
