@@ -1,0 +1,72 @@
+// The Gymnasium v4 bodies and tasks by name: "swimmer", "reacher", "hopper", "halfcheetah",
+// "walker2d", "ant", "humanoid", "humanoid_standup". The MJCF files are ours
+// (examples/mujoco/bodies/, written from the published body facts); the directory defaults to the
+// source tree's and can be given.
+#pragma once
+
+#include <array>
+#include <filesystem>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+
+#include "odm_mujoco/gym_tasks.hpp"
+
+#ifndef ODM_MUJOCO_BODY_DIR
+#define ODM_MUJOCO_BODY_DIR "examples/mujoco/bodies"
+#endif
+
+namespace odm::mujoco {
+
+inline const std::array<const char*, 8>& gym_task_names() {
+  static const std::array<const char*, 8> names = {"swimmer",  "reacher", "hopper",   "halfcheetah",
+                                                   "walker2d", "ant",     "humanoid", "humanoid_standup"};
+  return names;
+}
+
+inline std::filesystem::path default_body_dir() { return ODM_MUJOCO_BODY_DIR; }
+
+// The MJCF file a task runs on (both humanoid tasks share one body).
+inline std::filesystem::path gym_body_file(const std::string& task,
+                                           const std::filesystem::path& dir = default_body_dir()) {
+  return dir / ((task == "humanoid_standup" ? std::string("humanoid") : task) + ".xml");
+}
+
+inline std::unique_ptr<Task> make_gym_task(const std::string& name) {
+  const double inf = std::numeric_limits<double>::infinity();
+  if (name == "hopper")
+    return std::make_unique<PlanarWalkerTask>(GymTask::Spec{"hopper", 4, 1000, 5e-3, 5e-3, false},
+                                              PlanarWalkerTask::Healthy{0.7, inf, -0.2, 0.2, 100.0});
+  if (name == "walker2d")
+    return std::make_unique<PlanarWalkerTask>(GymTask::Spec{"walker2d", 4, 1000, 5e-3, 5e-3, false},
+                                              PlanarWalkerTask::Healthy{0.8, 2.0, -1.0, 1.0, inf});
+  if (name == "halfcheetah")
+    return std::make_unique<ForwardTask>(GymTask::Spec{"halfcheetah", 5, 1000, 0.1, 0.1, true}, 1, 0.1);
+  if (name == "swimmer")
+    return std::make_unique<ForwardTask>(GymTask::Spec{"swimmer", 4, 1000, 0.1, 0.1, false}, 2, 1e-4);
+  if (name == "reacher") return std::make_unique<ReacherTask>();
+  if (name == "ant") return std::make_unique<AntTask>();
+  if (name == "humanoid") return std::make_unique<HumanoidTask>(HumanoidTask::Goal::walk);
+  if (name == "humanoid_standup") return std::make_unique<HumanoidTask>(HumanoidTask::Goal::standup);
+  std::string known;
+  for (const char* n : gym_task_names()) known += std::string(known.empty() ? "" : ", ") + n;
+  throw ValueError("odm::mujoco: unknown task '" + name + "' (known: " + known + ")");
+}
+
+// One environment copy; a fresh model is loaded.
+inline MujocoEnv make_gym_env(const std::string& name,
+                              const std::filesystem::path& dir = default_body_dir()) {
+  auto task = make_gym_task(name);  // first, so an unknown name is reported as such
+  return MujocoEnv(load_model(gym_body_file(name, dir)), std::move(task));
+}
+
+// A factory for VectorEnv: loads the model once; every copy shares it and owns its mjData.
+inline std::function<MujocoEnv(Index)> gym_env_factory(
+    const std::string& name, const std::filesystem::path& dir = default_body_dir()) {
+  make_gym_task(name);
+  ModelPtr model = load_model(gym_body_file(name, dir));
+  return [model, name](Index) { return MujocoEnv(model, make_gym_task(name)); };
+}
+
+}  // namespace odm::mujoco
