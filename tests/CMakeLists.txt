@@ -71,3 +71,14 @@ if(TARGET fit_function)
   set_tests_properties(example.fit_function_rejects_bad_flags PROPERTIES
     PASS_REGULAR_EXPRESSION "--steps: 'lots' is not an integer")
 endif()
+
+# The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
+if(TARGET odm_mujoco)
+  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
+      odm_test(${name})
+      target_link_libraries(${name} PRIVATE odm_mujoco)
+      target_compile_definitions(${name} PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
+    endif()
+  endforeach()
+endif()

@@ -40,13 +40,19 @@ class MujocoEnv {
   const env::Observation& reset(std::uint64_t seed) {
     const mjModel* m = model_.get();
     mjData* d = data_.get();
+    running_ = false;
     rng_.seed(seed);
-    mj_resetData(m, d);
-    task_->reset(m, d, rng_);
-    mj_forward(m, d);
-    if (task_->needs_contact_forces()) mj_rnePostConstraint(m, d);
-    if (bad_state()) throw ValueError("odm::mujoco: body '" + morphology_.name +
-                                      "' starts in a non-finite state");
+    try {
+      mj_resetData(m, d);
+      task_->reset(m, d, rng_);
+      mj_forward(m, d);
+      if (task_->needs_contact_forces()) mj_rnePostConstraint(m, d);
+    } catch (const SimulatorError& e) {
+      throw SimulatorError("odm::mujoco::MujocoEnv '" + morphology_.name + "': reset: " + e.what());
+    }
+    if (bad_state())
+      throw ValueError("odm::mujoco::MujocoEnv '" + morphology_.name +
+                       "': reset gives a non-finite state");
     task_->observe(m, d, step_.observation);
     running_ = true;
     steps_ = 0;
@@ -88,7 +94,7 @@ class MujocoEnv {
         step_.terminated = task_->terminated(m, d);
       }
     } catch (const SimulatorError& e) {
-      throw SimulatorError("odm::mujoco::MujocoEnv '" + morphology_.name + "': " + e.what());
+      throw SimulatorError("odm::mujoco::MujocoEnv '" + morphology_.name + "': step: " + e.what());
     }
     step_.truncated = !step_.terminated && steps_ >= task_->max_steps();
     return_ += step_.reward;
