@@ -240,6 +240,25 @@ TEST(MujocoEnv, DivergingSimulationEndsTheEpisodeFlagged) {
   }
 }
 
+TEST(MujocoEnv, FullConstraintBufferEndsTheEpisodeFlagged) {
+  // A box dropped on a floor with room for one constraint row: the contact does not fit.
+  MujocoEnv env(load_model_from_string(R"(<mujoco><size njmax="1" nconmax="1"/><worldbody>
+      <geom type="plane" size="5 5 1"/>
+      <body name="box" pos="0 0 0.2"><joint name="drop" type="slide" axis="0 0 1"/>
+        <geom type="box" size="0.1 0.1 0.1"/></body></worldbody>
+      <actuator><motor joint="drop"/></actuator></mujoco>)", "crowded"), arm_task());
+  env.reset(0);
+  bool ended = false;
+  for (int t = 0; t < 100 && !ended; ++t) {
+    const auto& s = env.step(std::vector<double>{0});
+    ended = s.done();
+    if (ended) {
+      EXPECT_TRUE(s.diverged);
+    }
+  }
+  EXPECT_TRUE(ended);
+}
+
 TEST(MujocoEnv, HealthyRunIsNotFlaggedDiverged) {
   MujocoEnv env(load_model_from_string(kArmXml, "arm"), arm_task(50));
   env.reset(0);

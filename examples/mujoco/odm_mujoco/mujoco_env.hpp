@@ -3,7 +3,8 @@
 // It shares the read-only mjModel and owns one mjData. step() validates the action, applies it for
 // the task's frame skip, and watches MuJoCo's bad-qpos/qvel/qacc warning counters around every
 // mj_step: MuJoCo 2.2.2 resets a diverged simulation silently, so a rise in a counter (or a
-// non-finite state afterwards) ends the episode as terminated with `diverged` set. A MuJoCo error
+// non-finite state afterwards) ends the episode as terminated with `diverged` set; so does a full
+// contact or constraint buffer, after which MuJoCo drops constraints. A MuJoCo error
 // (SimulatorError) leaves the copy needing a reset. Nothing is allocated per step.
 #pragma once
 
@@ -75,10 +76,9 @@ class MujocoEnv {
       for (int k = 0; k < task_->frame_skip() && !diverged; ++k) {
         // Zeroed first: mj_resetData (inside a silent reset) zeroes them and sets the one that
         // fired back to 1, so comparing with the old count could miss a repeat.
-        for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC}) d->warning[w].number = 0;
+        for (int w : kFailureWarnings) d->warning[w].number = 0;
         mj_step(m, d);
-        for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC})
-          diverged = diverged || d->warning[w].number > 0;
+        for (int w : kFailureWarnings) diverged = diverged || d->warning[w].number > 0;
       }
       diverged = diverged || bad_state();
       ++steps_;
@@ -111,6 +111,11 @@ class MujocoEnv {
   double dt() const { return model_->opt.timestep * task_->frame_skip(); }
 
  private:
+  // A diverged state (MuJoCo then resets the data silently), or full contact/constraint buffers
+  // (MuJoCo then drops constraints and the physics is wrong): either ends the episode.
+  static constexpr int kFailureWarnings[] = {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC,
+                                             mjWARN_CONTACTFULL, mjWARN_CNSTRFULL};
+
   bool bad_state() const {
     const mjModel* m = model_.get();
     const mjData* d = data_.get();

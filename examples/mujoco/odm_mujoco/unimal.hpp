@@ -14,6 +14,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <regex>
 #include <string>
 #include <vector>
 
@@ -37,11 +38,25 @@ inline std::string with_flat_floor(std::string xml, const std::string& name) {
   return xml;
 }
 
+// Unimal files ask for njmax="2000", for which MuJoCo 2.2.2 sizes each mjData at over 160 MB
+// (a 20M-double stack) and takes 0.3 s to make it. On flat terrain the 100 bodies use at most 75
+// constraint rows (100k random steps), so we lower njmax to `cap`; should a run ever need more,
+// MuJoCo's constraint-full warning ends that episode flagged `diverged` (mujoco_env.hpp).
+inline std::string cap_constraint_rows(std::string xml, int cap = 500) {
+  static const std::regex njmax("njmax\\s*=\\s*\"([0-9]+)\"");
+  std::smatch m;
+  if (std::regex_search(xml, m, njmax) && std::stol(m[1]) > cap)
+    xml.replace(std::size_t(m.position(0)), std::size_t(m.length(0)),
+                "njmax=\"" + std::to_string(cap) + "\"");
+  return xml;
+}
+
 inline ModelPtr load_unimal_model(const std::filesystem::path& file) {
   install_handlers();
   if (!std::filesystem::is_regular_file(file))
     throw ValueError("odm::mujoco: cannot load unimal '" + file.string() + "': no such file");
-  return load_model_from_string(with_flat_floor(read_text_file(file), file.string()), file.string());
+  return load_model_from_string(
+      cap_constraint_rows(with_flat_floor(read_text_file(file), file.string())), file.string());
 }
 
 class UnimalTask : public Task {
