@@ -71,3 +71,12 @@ if(TARGET fit_function)
   set_tests_properties(example.fit_function_rejects_bad_flags PROPERTIES
     PASS_REGULAR_EXPRESSION "--steps: 'lots' is not an integer")
 endif()
+
+# The environment library (odm::env): concept, pure C++ body, wrappers, vector environment.
+find_package(Threads REQUIRED)
+foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
+    odm_test(${name})
+    target_link_libraries(${name} PRIVATE Threads::Threads)
+  endif()
+endforeach()

@@ -6,6 +6,7 @@
 // (the vector a Gymnasium user of that body gets) lives in the grids.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -83,6 +84,25 @@ struct Morphology {
         fail("action bound " + std::to_string(i) + " has low > high or NaN");
   }
 };
+
+// True when two morphologies describe the same body layout: sizes, masks, tree, names, flat
+// layouts and bounds (the body name may differ). Vector environments require it of their copies.
+inline bool same_morphology(const Morphology& a, const Morphology& b) {
+  auto same_entry = [](const FlatObsEntry& p, const FlatObsEntry& q) {
+    return p.source == q.source && p.joint == q.joint && p.feature == q.feature;
+  };
+  return a.joints == b.joints && a.obs_per_joint == b.obs_per_joint &&
+         a.act_per_joint == b.act_per_joint && a.extero == b.extero &&
+         a.obs_mask.rows() == b.obs_mask.rows() && a.obs_mask.cols() == b.obs_mask.cols() &&
+         a.act_mask.rows() == b.act_mask.rows() && a.act_mask.cols() == b.act_mask.cols() &&
+         a.obs_mask == b.obs_mask && a.act_mask == b.act_mask && a.parent == b.parent &&
+         a.joint_names == b.joint_names && a.flat_action == b.flat_action &&
+         a.flat_obs.size() == b.flat_obs.size() &&
+         std::equal(a.flat_obs.begin(), a.flat_obs.end(), b.flat_obs.begin(), same_entry) &&
+         a.action_low.size() == b.action_low.size() &&
+         a.action_high.size() == b.action_high.size() && a.action_low == b.action_low &&
+         a.action_high == b.action_high;
+}
 
 // One observation, in both forms: the per-joint grid (masked cells are 0) with exteroception, and
 // the flat vector in the body's Gymnasium order.

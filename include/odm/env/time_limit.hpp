@@ -1,0 +1,60 @@
+// TimeLimit<E>: truncates an episode after `max_steps` steps (Gymnasium's TimeLimit).
+//
+// The step that reaches the limit reports truncated = true (terminated keeps the inner value, so
+// both can be true, as in Gymnasium); a further step() without reset() is a UsageError.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <utility>
+#include <string>
+
+#include "odm/env/environment.hpp"
+
+namespace odm::env {
+
+template <class E>
+class TimeLimit {
+  static_assert(check_environment<E>());
+
+ public:
+  TimeLimit(E inner, Index max_steps) : inner_(std::move(inner)), max_steps_(max_steps) {
+    if (max_steps < 1)
+      throw ValueError("odm::env::TimeLimit: max_steps must be at least 1, got " +
+                       std::to_string(max_steps));
+  }
+
+  const Morphology& morphology() const { return inner_.morphology(); }
+
+  const Observation& reset(std::uint64_t seed) {
+    const Observation& o = inner_.reset(seed);
+    elapsed_ = 0;
+    ended_ = false;
+    return o;
+  }
+
+  const Step& step(std::span<const double> action) {
+    if (ended_)
+      throw UsageError("odm::env::TimeLimit: step() after the episode of body '" +
+                       inner_.morphology().name + "' ended; call reset()");
+    step_ = inner_.step(action);  // same sizes every step: copies without allocating
+    ++elapsed_;
+    if (elapsed_ >= max_steps_) step_.truncated = true;
+    ended_ = step_.done();
+    return step_;
+  }
+
+  Index max_steps() const { return max_steps_; }
+  Index elapsed_steps() const { return elapsed_; }
+  E& inner() { return inner_; }
+  const E& inner() const { return inner_; }
+
+ private:
+  E inner_;
+  Index max_steps_;
+  Index elapsed_ = 0;
+  bool ended_ = false;
+  Step step_;
+};
+
+}  // namespace odm::env
