@@ -72,11 +72,31 @@ if(TARGET fit_function)
     PASS_REGULAR_EXPRESSION "--steps: 'lots' is not an integer")
 endif()
 
-# The environment library (odm::env): concept, pure C++ body, wrappers, vector environment.
+# The environment library (odm::env): contract, pure C++ body, wrappers, vector environment.
 find_package(Threads REQUIRED)
 foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
-    odm_test(${name})
-    target_link_libraries(${name} PRIVATE Threads::Threads)
-  endif()
+  odm_test(${name})
+  target_link_libraries(${name} PRIVATE Threads::Threads)
 endforeach()
+
+# A type that misses part of the Environment concept is told which part.
+set(ODM_ENV_COMPILE_FAIL_CASES
+  "1|odm::env::Environment: needs `const Step& step\\(std::span<const double> action\\)`"
+  "2|odm::env::Environment: needs `const Morphology& morphology\\(\\) const`"
+  "3|odm::env::Environment: needs `const Step& step\\(std::span<const double> action\\)`"
+  "4|e\\.step\\(action\\)[^ ]* is invalid")
+foreach(entry IN LISTS ODM_ENV_COMPILE_FAIL_CASES)
+  string(REPLACE "|" ";" parts "${entry}")
+  list(GET parts 0 case)
+  list(GET parts 1 message)
+  add_test(NAME compile_fail.environment_case${case}
+    COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=${case}
+      -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
+      ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/environment_concept.cpp)
+  set_tests_properties(compile_fail.environment_case${case} PROPERTIES
+    PASS_REGULAR_EXPRESSION "${message}")
+endforeach()
+add_test(NAME compile_fail.environment_control
+  COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=0
+    -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/environment_concept.cpp)

@@ -63,10 +63,22 @@ struct Morphology {
     for (Index k = 0; k < joints; ++k)
       if (parent[k] < -1 || parent[k] >= joints || parent[k] == k)
         fail("joint " + std::to_string(k) + " has parent " + std::to_string(parent[k]));
-    for (const auto& [j, s] : flat_action)
+    // The parents must form a forest: following them from any joint reaches a root.
+    for (Index k = 0; k < joints; ++k) {
+      Index j = k;
+      for (Index hops = 0; j != -1 && hops <= joints; ++hops) j = parent[std::size_t(j)];
+      if (j != -1) fail("the parents of joint " + std::to_string(k) + " form a cycle");
+    }
+    RowMatrix<bool> seen = RowMatrix<bool>::Constant(joints, act_per_joint, false);
+    for (const auto& [j, s] : flat_action) {
       if (j < 0 || j >= joints || s < 0 || s >= act_per_joint || !act_mask(j, s))
         fail("flat action entry (" + std::to_string(j) + ", " + std::to_string(s) +
              ") is not an unmasked action cell");
+      if (seen(j, s))
+        fail("flat action entry (" + std::to_string(j) + ", " + std::to_string(s) +
+             ") appears twice");
+      seen(j, s) = true;
+    }
     if (Index(flat_action.size()) != act_mask.count())
       fail("flat action layout has " + std::to_string(flat_action.size()) +
            " entries but act_mask has " + std::to_string(act_mask.count()) + " present cells");

@@ -1,0 +1,89 @@
+// RunningMeanStd: per-dimension mean and (population) variance of every sample seen so far.
+//
+// Batches are merged with the parallel formula of Chan, Golub and LeVeque (as SB3's
+// RunningMeanStd does), which is exact up to rounding: after any sequence of batches, mean and var
+// equal those of all samples at once. Unlike SB3 it starts from count 0 (not a 1e-4 pseudo-count),
+// with mean 0 and var 1 until the first sample, so the statistics match a direct computation.
+// state()/load_state() give the three numbers a checkpoint stores.
+#pragma once
+
+#include <cmath>
+#include <string>
+
+#include "odm/core/error.hpp"
+#include "odm/env/morphology.hpp"
+
+namespace odm::env {
+
+class RunningMeanStd {
+ public:
+  struct State {
+    Eigen::VectorXd mean, var;
+    double count = 0;
+  };
+
+  explicit RunningMeanStd(Index dim = 0)
+      : mean_(Eigen::VectorXd::Zero(dim)),
+        var_(Eigen::VectorXd::Ones(dim)),
+        batch_mean_(dim),
+        batch_var_(dim) {}
+
+  Index dim() const { return mean_.size(); }
+  const Eigen::VectorXd& mean() const { return mean_; }
+  const Eigen::VectorXd& var() const { return var_; }
+  double count() const { return count_; }
+
+  // Adds the rows of `batch` (samples x dim) as samples. Allocates nothing.
+  void update(const Eigen::Ref<const RowMatrix<double>>& batch) {
+    if (batch.cols() != dim())
+      throw ShapeError("odm::env::RunningMeanStd::update: batch has " +
+                       std::to_string(batch.cols()) + " columns, statistics have " +
+                       std::to_string(dim()));
+    const Index n = batch.rows();
+    if (n == 0) return;
+    batch_mean_ = batch.colwise().mean().transpose();
+    batch_var_.setZero();
+    for (Index r = 0; r < n; ++r)
+      batch_var_.array() += (batch.row(r).transpose() - batch_mean_).array().square();
+    batch_var_ /= double(n);
+    merge(batch_mean_, batch_var_, double(n));
+  }
+
+  State state() const { return {mean_, var_, count_}; }
+
+  void load_state(const State& s) {
+    const std::string who = "odm::env::RunningMeanStd::load_state: ";
+    if (s.mean.size() != dim() || s.var.size() != dim())
+      throw ShapeError(who + "mean and var have " + std::to_string(s.mean.size()) + " and " +
+                       std::to_string(s.var.size()) + " entries, expected " +
+                       std::to_string(dim()));
+    if (!std::isfinite(s.count) || s.count < 0)
+      throw ValueError(who + "count must be finite and non-negative, got " +
+                       std::to_string(s.count));
+    if (!s.mean.allFinite() || !s.var.allFinite() || (s.var.array() < 0).any())
+      throw ValueError(who + "mean must be finite and var finite and non-negative");
+    mean_ = s.mean;
+    var_ = s.var;
+    count_ = s.count;
+  }
+
+ private:
+  void merge(const Eigen::VectorXd& bmean, const Eigen::VectorXd& bvar, double bcount) {
+    const double total = count_ + bcount;
+    // m2 = var_a n_a + var_b n_b + delta^2 n_a n_b / n, written in place to avoid temporaries.
+    for (Index d = 0; d < dim(); ++d) {
+      const double delta = bmean[d] - mean_[d];
+      const double m2 =
+          var_[d] * count_ + bvar[d] * bcount + delta * delta * count_ * bcount / total;
+      mean_[d] += delta * bcount / total;
+      var_[d] = m2 / total;
+    }
+    count_ = total;
+  }
+
+  Eigen::VectorXd mean_, var_;
+  double count_ = 0;
+  Eigen::VectorXd batch_mean_, batch_var_;
+};
+
+}  // namespace odm::env
