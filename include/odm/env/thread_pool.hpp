@@ -1,12 +1,16 @@
-// A persistent pool that runs one task per thread and waits for all of them (fork-join).
+// A persistent pool that runs `items` independent work items and waits for them (fork-join).
 //
-// Environment steps cost a few to tens of microseconds, so the pool is built once and reused:
-// no thread is created per step, and a dispatch allocates nothing (a function pointer and a
-// context pointer, no std::function). Workers spin briefly on a generation counter before
-// sleeping on a condition variable, so back-to-back steps avoid the wake-up latency while an idle
-// pool does not burn a core. The calling thread runs task 0 itself.
+// Environment steps cost a few to tens of microseconds, so the pool is built once and reused: no
+// thread is created per step, and a dispatch allocates nothing (a function pointer and a context
+// pointer, no std::function). Threads, the caller included, claim small runs of items from one
+// atomic counter instead of owning fixed chunks: on a machine shared with other processes a
+// descheduled worker then costs nothing, as the others take its items, and the caller waits only
+// for items actually claimed, never for a thread to wake up and find nothing left. Which thread
+// runs an item never changes its result. Idle workers spin briefly (yielding) before sleeping on a
+// condition variable, so back-to-back steps avoid the wake-up latency without burning a core.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -41,8 +45,8 @@ class ThreadPool {
   ~ThreadPool() {
     {
       std::lock_guard lock(mutex_);
-      stop_ = true;
-      generation_.fetch_add(1, std::memory_order_release);
+      stop_.store(true, std::memory_order_relaxed);
+      state_.store((generation_ + 1) << 32, std::memory_order_release);
     }
     wake_.notify_all();
     for (std::thread& w : workers_) w.join();
@@ -50,26 +54,37 @@ class ThreadPool {
 
   int size() const { return size_; }
 
-  // Calls task(t) for t in [0, size()) on the pool's threads and returns when all have finished.
-  // If a task throws, the exception of the lowest t is rethrown here (after all have finished).
+  // Calls task(i) for every i in [0, items) on the pool's threads; returns when all have run.
+  // If a task throws, one of the exceptions is rethrown here after all items have run (callers
+  // that need a particular one, like VectorEnv, catch inside the task).
   template <class Task>
-  void run(Task& task) {
-    fn_ = [](void* ctx, int t) { (*static_cast<Task*>(ctx))(t); };
+  void run(Index items, Task& task) {
+    if (items <= 0) return;
+    if (items >= (Index(1) << 30))
+      throw ValueError("odm::env::ThreadPool::run: too many items (" + std::to_string(items) + ")");
+    // Close the previous run first: a worker still leaving it then cannot claim anything while
+    // the fields below change (its next claim sees an index past every item count).
+    state_.store((generation_ << 32) | kClosed, std::memory_order_release);
+    fn_ = [](void* ctx, Index i) { (*static_cast<Task*>(ctx))(i); };
     ctx_ = &task;
+    items_.store(items, std::memory_order_relaxed);
+    grain_.store(std::max<Index>(1, items / (4 * Index(size_))), std::memory_order_relaxed);
+    done_.store(0, std::memory_order_relaxed);
     if (size_ > 1) {
-      pending_.store(size_ - 1, std::memory_order_relaxed);
       {
         std::lock_guard lock(mutex_);
-        generation_.fetch_add(1, std::memory_order_release);
+        ++generation_;
+        state_.store(generation_ << 32, std::memory_order_release);
       }
       wake_.notify_all();
+    } else {
+      ++generation_;
+      state_.store(generation_ << 32, std::memory_order_relaxed);
     }
-    call(0);
-    if (size_ > 1) {
-      if (!spin_until([&] { return pending_.load(std::memory_order_acquire) == 0; })) {
-        std::unique_lock lock(done_mutex_);
-        done_.wait(lock, [&] { return pending_.load(std::memory_order_acquire) == 0; });
-      }
+    claim_and_run(generation_, 0);
+    if (size_ > 1 && !spin_until([&] { return finished(items); })) {
+      std::unique_lock lock(done_mutex_);
+      all_done_.wait(lock, [&] { return finished(items); });
     }
     for (std::exception_ptr& e : errors_)
       if (e) {
@@ -80,55 +95,80 @@ class ThreadPool {
   }
 
  private:
-  void call(int t) {
-    try {
-      fn_(ctx_, t);
-    } catch (...) {
-      errors_[std::size_t(t)] = std::current_exception();
+  bool finished(Index items) const { return done_.load(std::memory_order_acquire) == items; }
+
+  // Claims runs of items of generation `gen` until none is left (or the generation has passed).
+  void claim_and_run(std::uint64_t gen, int t) {
+    std::uint64_t s = state_.load(std::memory_order_acquire);
+    for (;;) {
+      if ((s >> 32) != gen) return;
+      const Index begin = Index(s & 0xffffffffu);
+      const Index items = items_.load(std::memory_order_relaxed);
+      if (begin >= items) return;
+      const Index grain = grain_.load(std::memory_order_relaxed);
+      if (!state_.compare_exchange_weak(s, s + std::uint64_t(grain), std::memory_order_acq_rel,
+                                        std::memory_order_acquire))
+        continue;
+      // The claim succeeded, so this run is still open: items, grain and task are its own.
+      const Index end = std::min(items, begin + grain);
+      for (Index i = begin; i < end; ++i) {
+        try {
+          fn_(ctx_, i);
+        } catch (...) {
+          if (!errors_[std::size_t(t)]) errors_[std::size_t(t)] = std::current_exception();
+        }
+      }
+      if (done_.fetch_add(end - begin, std::memory_order_acq_rel) + (end - begin) == items &&
+          t != 0) {
+        std::lock_guard lock(done_mutex_);  // pairs with the caller's wait: no lost wake-up
+        all_done_.notify_one();
+      }
+      s = state_.load(std::memory_order_acquire);
     }
   }
 
-  // Spins up to ~50 us for `ready`; false if it did not come.
+  // Spins (pausing, yielding the core now and then) up to ~20 us for `ready`.
   template <class Ready>
   static bool spin_until(Ready ready) {
-    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(50);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(20);
     for (unsigned i = 1;; ++i) {
       if (ready()) return true;
 #if defined(__x86_64__) || defined(__i386__)
       _mm_pause();
 #endif
-      if (i % 64 == 0 && std::chrono::steady_clock::now() > until) return false;
+      if (i % 64 == 0) {
+        if (std::chrono::steady_clock::now() > until) return false;
+        std::this_thread::yield();
+      }
     }
   }
 
   void work(int t) {
     std::uint64_t seen = 0;
     for (;;) {
-      auto fresh = [&] { return generation_.load(std::memory_order_acquire) != seen; };
+      auto fresh = [&] { return (state_.load(std::memory_order_acquire) >> 32) != seen; };
       if (!spin_until(fresh)) {
         std::unique_lock lock(mutex_);
         wake_.wait(lock, fresh);
       }
-      seen = generation_.load(std::memory_order_acquire);
       if (stop_.load(std::memory_order_acquire)) return;
-      call(t);
-      if (pending_.fetch_sub(1, std::memory_order_acq_rel) == 1) {
-        std::lock_guard lock(done_mutex_);  // pairs with the caller's wait: no lost wake-up
-        done_.notify_one();
-      }
+      seen = state_.load(std::memory_order_acquire) >> 32;
+      claim_and_run(seen, t);
     }
   }
 
   int size_;
   std::vector<std::thread> workers_;
-  std::vector<std::exception_ptr> errors_;  // one per task, written only by that task's thread
-  void (*fn_)(void*, int) = nullptr;
+  std::vector<std::exception_ptr> errors_;  // one per thread, written only by that thread
+  void (*fn_)(void*, Index) = nullptr;
   void* ctx_ = nullptr;
-  std::atomic<std::uint64_t> generation_{0};
-  std::atomic<int> pending_{0};
+  static constexpr std::uint64_t kClosed = 0xffffffffu;
+  std::uint64_t generation_ = 0;             // the caller's count of runs
+  std::atomic<std::uint64_t> state_{0};      // generation << 32 | next unclaimed item
+  std::atomic<Index> items_{0}, grain_{1}, done_{0};
   std::atomic<bool> stop_{false};
   std::mutex mutex_, done_mutex_;
-  std::condition_variable wake_, done_;
+  std::condition_variable wake_, all_done_;
 };
 
 }  // namespace odm::env

@@ -1,7 +1,7 @@
 // VectorEnv: N copies of an environment stepped together on a persistent thread pool.
 //
-// Copies are split into one contiguous chunk per thread (threads beyond the copies are not
-// started). Copy i is reset with seed + i; its later episodes start from seeds drawn from a
+// Threads (the caller included; no more than there are copies) claim copies from a shared counter
+// in small runs, so a thread the OS deschedules does not hold up the step (thread_pool.hpp). Copy i is reset with seed + i; its later episodes start from seeds drawn from a
 // per-copy std::mt19937_64 seeded with seed + i, so a run is a function of the seed alone and
 // not of the thread count.
 //
@@ -130,17 +130,14 @@ class VectorEnv {
   }
 
   void dispatch() {
-    auto chunk = [this](int t) {
-      const Index n = size(), T = pool_.size();
-      for (Index i = n * t / T; i < n * (t + 1) / T; ++i) {
-        try {
-          resetting_ ? reset_copy(i) : step_copy(i);
-        } catch (...) {
-          errors_[std::size_t(i)] = std::current_exception();
-        }
+    auto one_copy = [this](Index i) {
+      try {
+        resetting_ ? reset_copy(i) : step_copy(i);
+      } catch (...) {
+        errors_[std::size_t(i)] = std::current_exception();
       }
     };
-    pool_.run(chunk);
+    pool_.run(size(), one_copy);
     for (Index i = 0; i < size(); ++i)
       if (std::exception_ptr e = errors_[std::size_t(i)]) {
         for (std::exception_ptr& f : errors_) f = nullptr;
