@@ -9,3 +9,10 @@ endforeach()
 find_package(Threads REQUIRED)
 add_executable(bench_env bench_env.cpp)
 target_link_libraries(bench_env PRIVATE odm::odm odm_warnings benchmark::benchmark Threads::Threads)
+
+# The MuJoCo adapter against raw mj_step, and its vector environment (issue 4, item 7).
+if(TARGET odm_mujoco)
+  add_executable(bench_mujoco bench_mujoco.cpp)
+  target_link_libraries(bench_mujoco PRIVATE odm_mujoco odm_warnings benchmark::benchmark Threads::Threads)
+  target_compile_definitions(bench_mujoco PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
+endif()
