@@ -106,8 +106,15 @@ if(TARGET odm_mujoco)
   foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
       odm_test(${name})
-      target_link_libraries(${name} PRIVATE odm_mujoco)
+      target_link_libraries(${name} PRIVATE odm_mujoco Threads::Threads)
       target_compile_definitions(${name} PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
     endif()
   endforeach()
+  # The smoke example: prints the hopper's per-joint table and steps it.
+  add_test(NAME example.env_info_hopper COMMAND env_info --body hopper --steps 500)
+  set_tests_properties(example.env_info_hopper PROPERTIES
+    PASS_REGULAR_EXPRESSION "body hopper: K=3 joints, n=2 obs and m=1 actions per joint, x=5 extero, n_s=11, n_a=3.*random actions: 500 steps")
+  add_test(NAME example.env_info_rejects_unknown_body COMMAND env_info --body hoper)
+  set_tests_properties(example.env_info_rejects_unknown_body PROPERTIES
+    PASS_REGULAR_EXPRESSION "unknown task 'hoper'")
 endif()

@@ -10,6 +10,7 @@
 #include <limits>
 #include <vector>
 
+#include "odm/env/vector_env.hpp"
 #include "odm_mujoco/bodies.hpp"
 
 // Counts every malloc in the process (operator new goes through malloc in libstdc++), so the
@@ -332,6 +333,50 @@ TEST(MujocoEnv, CopiesShareTheModelAndOwnTheirData) {
   b.reset(0);
   a.step(std::vector<double>{1, 1, 1});
   EXPECT_NE(a.data()->qpos[3], b.data()->qpos[3]);
+}
+
+TEST(MujocoEnv, VectorEnvOfCopiesMatchesSingleCopies) {
+  constexpr odm::Index kCopies = 4;
+  odm::env::VectorEnv<MujocoEnv> vec(gym_env_factory("hopper"), kCopies, 2);
+  std::vector<MujocoEnv> single;
+  for (odm::Index i = 0; i < kCopies; ++i) single.push_back(make_gym_env("hopper"));
+  vec.reset(10);
+  for (odm::Index i = 0; i < kCopies; ++i)
+    EXPECT_EQ(vec.observation(i).flat, single[std::size_t(i)].reset(10 + std::uint64_t(i)).flat);
+  odm::env::RowMatrix<double> a(kCopies, 3);
+  for (int t = 0; t < 15; ++t) {  // short of any episode's end (no autoreset to mirror)
+    for (odm::Index i = 0; i < a.size(); ++i) a.data()[i] = 0.2 * std::sin(0.3 * t + double(i));
+    vec.step(a);
+    for (odm::Index i = 0; i < kCopies; ++i) {
+      const auto& s = single[std::size_t(i)].step(std::span<const double>(a.row(i).data(), 3));
+      ASSERT_FALSE(s.done());
+      ASSERT_EQ(vec.observation(i).flat, s.observation.flat) << "copy " << i << " step " << t;
+      ASSERT_EQ(vec.reward(i), s.reward);
+    }
+  }
+  // A NaN in copy 2's row is reported with the copy's index, by the caller's thread.
+  a(2, 1) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    vec.step(a);
+    FAIL();
+  } catch (const odm::ValueError& e) {
+    EXPECT_NE(std::string(e.what()).find("copy 2"), std::string::npos) << e.what();
+  }
+}
+
+TEST(MujocoEnv, VectorEnvAutoresetsDivergingCopies) {
+  auto model = load_model_from_string(kDivergingXml, "blowup");
+  odm::env::VectorEnv<MujocoEnv> vec([&](odm::Index) { return MujocoEnv(model, arm_task()); }, 3, 2);
+  vec.reset(0);
+  odm::env::RowMatrix<double> a = odm::env::RowMatrix<double>::Ones(3, 1);
+  for (int t = 0; t < 5; ++t) {
+    vec.step(a);
+    for (odm::Index i = 0; i < 3; ++i) {
+      EXPECT_TRUE(vec.diverged(i));
+      EXPECT_TRUE(vec.terminated(i));
+      EXPECT_TRUE(vec.done(i));
+    }
+  }
 }
 
 }  // namespace
