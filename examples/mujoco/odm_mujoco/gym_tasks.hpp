@@ -5,8 +5,8 @@
 
 #include <mujoco/mujoco.h>
 
+#include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <functional>
 #include <memory>
 #include <string>

@@ -10,6 +10,7 @@
 
 #include <mujoco/mujoco.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <string>
