@@ -87,6 +87,10 @@ TEST(MujocoBodies, FlatObservationIsGymnasiumV4s) {
       ASSERT_EQ(Index(want.size()), s.observation.flat.size());
       for (std::size_t i = 0; i < want.size(); ++i)
         ASSERT_EQ(s.observation.flat[Index(i)], want[i]) << "entry " << i << " step " << t;
+      odm::env::Observation regrouped = s.observation;  // grid -> flat gives the flat back
+      regrouped.flat.setZero();
+      regrouped.flatten(env.morphology());
+      ASSERT_EQ(regrouped.flat, s.observation.flat);
       for (int i = 0; i < 6 * env.model()->nbody; ++i) contact_seen |= env.data()->cfrc_ext[i] != 0;
       if (s.done()) env.reset(std::uint64_t(t));
     }

@@ -14,15 +14,23 @@
 #include "odm_mujoco/bodies.hpp"
 
 // Counts every malloc in the process (operator new goes through malloc in libstdc++), so the
-// no-allocation test sees C++ and MuJoCo allocations alike.
-extern "C" void* __libc_malloc(std::size_t);
+// no-allocation test sees C++ and MuJoCo allocations alike. AddressSanitizer owns malloc itself,
+// so under it the counter is off and the allocation tests skip.
+#if defined(__SANITIZE_ADDRESS__)
+#define ODM_COUNT_MALLOC 0
+#else
+#define ODM_COUNT_MALLOC 1
+#endif
 namespace {
 std::atomic<long> g_mallocs{0};
 }
+#if ODM_COUNT_MALLOC
+extern "C" void* __libc_malloc(std::size_t);
 extern "C" void* malloc(std::size_t n) {
   g_mallocs.fetch_add(1, std::memory_order_relaxed);
   return __libc_malloc(n);
 }
+#endif
 
 namespace {
 
@@ -297,6 +305,7 @@ TEST(MujocoEnv, NoWarningLogFileIsWritten) {
 }
 
 TEST(MujocoEnv, SteadyStateStepDoesNotAllocate) {
+  if (!ODM_COUNT_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
   for (const char* body : {"hopper", "ant", "humanoid", "reacher"}) {
     MujocoEnv env = make_gym_env(body);
     const auto n = std::size_t(env.morphology().flat_action_size());
@@ -317,6 +326,7 @@ TEST(MujocoEnv, SteadyStateStepDoesNotAllocate) {
 }
 
 TEST(MujocoEnv, AllocationCounterSeesAllocations) {  // so the test above can fail
+  if (!ODM_COUNT_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
   const long before = g_mallocs.load();
   auto* volatile v = new std::vector<double>(1000);
   const long after = g_mallocs.load();
