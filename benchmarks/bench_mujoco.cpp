@@ -6,7 +6,8 @@
 // times. Both follow the identical trajectory: a first, untimed pass records where the adapter's
 // episodes start and the state each starts from, and the raw loop copies those states in at the
 // same steps. Each iteration times one burst of each back to back (thread CPU time, so other
-// processes on the machine do not count), so both see the same cache and frequency conditions; `overhead_%` = (adapter time / raw time - 1) x 100. Target (issue 4, item 7): < 10%.
+// processes on the machine do not count), so both see the same cache and frequency conditions;
+// `overhead_%` = (adapter time / raw time - 1) x 100. Target (issue 4, item 7): < 10%.
 // `overhead_vs_physics_%` compares with raw mj_step plus the mj_rnePostConstraint that ant and
 // humanoid need for their contact forces (Gymnasium v4 calls it on every step too).
 //
@@ -69,13 +70,18 @@ void BM_adapter_vs_raw(benchmark::State& state, const std::string& body) {
   const Index n = env.morphology().flat_action_size();
   const int skip = env.task().frame_skip();
   const std::vector<double> actions = random_actions(kBurst, n, 11);
-  auto action = [&](int t) { return std::span<const double>(actions.data() + t * n, std::size_t(n)); };
+  auto action = [&](int t) {
+    return std::span<const double>(actions.data() + t * n, std::size_t(n));
+  };
   // Untimed pass: where the adapter's episodes start within a burst (from reset(0)).
   std::vector<EpisodeStart> starts;
   auto record = [&](int t) {
     const mjData* d = env.data();
-    starts.push_back({t, {d->qpos, d->qpos + m->nq}, {d->qvel, d->qvel + m->nv},
-                      {d->act, d->act + m->na}, {d->qacc_warmstart, d->qacc_warmstart + m->nv}});
+    starts.push_back({t,
+                      {d->qpos, d->qpos + m->nq},
+                      {d->qvel, d->qvel + m->nv},
+                      {d->act, d->act + m->na},
+                      {d->qacc_warmstart, d->qacc_warmstart + m->nv}});
   };
   auto run_adapter = [&](bool recording) {
     env.reset(0);
@@ -190,9 +196,11 @@ const bool registered = [] {
   if (!unimal.empty()) bodies.emplace_back("unimal", unimal);
   for (const auto& [label, body] : bodies) {
     benchmark::RegisterBenchmark(("BM_adapter_vs_raw/" + label).c_str(), BM_adapter_vs_raw, body)
-        ->Unit(benchmark::kMillisecond)->UseRealTime();
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
     benchmark::RegisterBenchmark(("BM_vector_speedup/" + label).c_str(), BM_vector_speedup, body)
-        ->Unit(benchmark::kMillisecond)->UseRealTime();
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
   }
   return true;
 }();

@@ -20,10 +20,14 @@ struct Row {
 };
 // FACTS.md "Per-joint layout" (the paper's table; walker2d's n_a is 6, the paper's 3 a typo).
 const Row kPaperTable[] = {
-    {"swimmer", 2, 2, 1, 4, 0, 0, 8, 2},       {"reacher", 2, 3, 1, 5, 0, 0, 11, 2},
-    {"hopper", 3, 2, 1, 5, 0, 0, 11, 3},       {"halfcheetah", 6, 2, 1, 5, 0, 0, 17, 6},
-    {"walker2d", 6, 2, 1, 5, 0, 0, 17, 6},     {"ant", 8, 2, 1, 95, 0, 0, 111, 8},
-    {"humanoid", 9, 6, 3, 342, 20, 10, 376, 17}, {"humanoid_standup", 9, 6, 3, 342, 20, 10, 376, 17},
+    {"swimmer", 2, 2, 1, 4, 0, 0, 8, 2},
+    {"reacher", 2, 3, 1, 5, 0, 0, 11, 2},
+    {"hopper", 3, 2, 1, 5, 0, 0, 11, 3},
+    {"halfcheetah", 6, 2, 1, 5, 0, 0, 17, 6},
+    {"walker2d", 6, 2, 1, 5, 0, 0, 17, 6},
+    {"ant", 8, 2, 1, 95, 0, 0, 111, 8},
+    {"humanoid", 9, 6, 3, 342, 20, 10, 376, 17},
+    {"humanoid_standup", 9, 6, 3, 342, 20, 10, 376, 17},
 };
 
 TEST(MujocoBodies, EveryRowOfThePaperTable) {
@@ -46,7 +50,8 @@ TEST(MujocoBodies, EveryRowOfThePaperTable) {
 }
 
 // Gymnasium v4's _get_obs for each body, written from mjData.
-std::vector<double> gymnasium_observation(const std::string& task, const mjModel* m, const mjData* d) {
+std::vector<double> gymnasium_observation(const std::string& task, const mjModel* m,
+                                          const mjData* d) {
   std::vector<double> o;
   auto range = [&](const double* p, int from, int to, double clip = 1e300) {
     for (int i = from; i < to; ++i) o.push_back(std::clamp(p[i], -clip, clip));
@@ -115,9 +120,9 @@ TEST(MujocoBodies, JointTokensFollowTheKinematicTree) {
   }
   MujocoEnv env = make_gym_env("humanoid");
   const auto& mo = env.morphology();
-  EXPECT_EQ(mo.joint_names,
-            (std::vector<std::string>{"abdomen", "right_hip", "right_knee", "left_hip", "left_knee",
-                                      "right_shoulder", "right_elbow", "left_shoulder", "left_elbow"}));
+  EXPECT_EQ(mo.joint_names, (std::vector<std::string>{
+                                "abdomen", "right_hip", "right_knee", "left_hip", "left_knee",
+                                "right_shoulder", "right_elbow", "left_shoulder", "left_elbow"}));
   EXPECT_EQ(mo.parent, (std::vector<Index>{-1, 0, 1, 0, 3, -1, 5, -1, 7}));
   const int joints_per_token[] = {3, 3, 1, 3, 1, 2, 1, 2, 1};
   for (Index k = 0; k < 9; ++k) {
@@ -144,11 +149,17 @@ TEST(JointStem, StripsAxisSuffixesAndNumbers) {
 
 TEST(MujocoBodies, BodyFacts) {
   auto model = [](const char* t) { return make_gym_env(t); };
-  struct Timing { const char* task; double timestep; int frame_skip; int integrator; };
-  for (const Timing& c : {Timing{"hopper", 0.002, 4, mjINT_RK4}, Timing{"walker2d", 0.002, 4, mjINT_RK4},
-                          Timing{"halfcheetah", 0.01, 5, mjINT_EULER}, Timing{"ant", 0.01, 5, mjINT_RK4},
-                          Timing{"swimmer", 0.01, 4, mjINT_RK4}, Timing{"reacher", 0.01, 2, mjINT_RK4},
-                          Timing{"humanoid", 0.003, 5, mjINT_RK4}}) {
+  struct Timing {
+    const char* task;
+    double timestep;
+    int frame_skip;
+    int integrator;
+  };
+  for (const Timing& c :
+       {Timing{"hopper", 0.002, 4, mjINT_RK4}, Timing{"walker2d", 0.002, 4, mjINT_RK4},
+        Timing{"halfcheetah", 0.01, 5, mjINT_EULER}, Timing{"ant", 0.01, 5, mjINT_RK4},
+        Timing{"swimmer", 0.01, 4, mjINT_RK4}, Timing{"reacher", 0.01, 2, mjINT_RK4},
+        Timing{"humanoid", 0.003, 5, mjINT_RK4}}) {
     MujocoEnv env = model(c.task);
     EXPECT_DOUBLE_EQ(env.model()->opt.timestep, c.timestep) << c.task;
     EXPECT_EQ(env.task().frame_skip(), c.frame_skip) << c.task;
@@ -265,7 +276,11 @@ TEST(MujocoTasks, WalkerTerminations) {
 }
 
 TEST(MujocoTasks, CheetahAndSwimmerRewardNeverTerminate) {
-  struct C { const char* task; int skip; double ctrl; };
+  struct C {
+    const char* task;
+    int skip;
+    double ctrl;
+  };
   for (const C& c : {C{"halfcheetah", 5, 0.1}, C{"swimmer", 4, 1e-4}}) {
     MujocoEnv env = make_gym_env(c.task);
     set_state(env, {{1, -5.0}}, {{0, 2.0}});  // an absurd pose: still no termination
@@ -336,7 +351,8 @@ TEST(MujocoTasks, AntRewardAndTermination) {
 
 double mass_centre_x(const mjModel* m, const mjData* d) {
   double num = 0, den = 0;
-  for (int b = 0; b < m->nbody; ++b) num += m->body_mass[b] * d->xipos[3 * b], den += m->body_mass[b];
+  for (int b = 0; b < m->nbody; ++b)
+    num += m->body_mass[b] * d->xipos[3 * b], den += m->body_mass[b];
   return num / den;
 }
 
@@ -370,7 +386,8 @@ TEST(MujocoTasks, HumanoidStandupStartsLyingAndNeverTerminates) {
   const auto& s = env.step(a);
   double impact = 0;
   for (int i = 0; i < 6 * env.model()->nbody; ++i) impact += d->cfrc_ext[i] * d->cfrc_ext[i];
-  EXPECT_DOUBLE_EQ(s.reward, d->qpos[2] / 0.015 - 0.1 * sumsq(a) - std::min(5e-7 * impact, 10.0) + 1.0);
+  EXPECT_DOUBLE_EQ(s.reward,
+                   d->qpos[2] / 0.015 - 0.1 * sumsq(a) - std::min(5e-7 * impact, 10.0) + 1.0);
   EXPECT_GT(impact, 0.0);  // it lies on the floor: contact forces
   set_state(env, {{2, 3.0}});
   EXPECT_FALSE(env.step(a).terminated);

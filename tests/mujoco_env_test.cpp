@@ -69,7 +69,8 @@ const char* kArmXml = R"(<mujoco model="arm">
 
 // Swimmer's observation and reward on an arbitrary model: usable as a generic test task.
 std::unique_ptr<Task> arm_task(odm::Index max_steps = 1000) {
-  return std::make_unique<ForwardTask>(GymTask::Spec{"arm", 2, max_steps, 0, 0, false}, 0, 1e-3);
+  return std::make_unique<ForwardTask>(
+      GymTask::Spec{.name = "arm", .frame_skip = 2, .max_steps = max_steps}, 0, 1e-3);
 }
 
 TEST(MujocoEnv, HopperObservationIsGymnasiumOrder) {
@@ -152,8 +153,8 @@ TEST(MujocoEnv, MissingFileIsNamed) {
 
 TEST(MujocoEnv, MalformedMjcfIsReportedWithMujocosMessage) {
   const fs::path bad_xml = write_temp("bad.xml", "<mujoco><worldbody><body></worldbody>");
-  const fs::path bad_attr =
-      write_temp("attr.xml", "<mujoco><worldbody><geom size='1' colour='red'/></worldbody></mujoco>");
+  const fs::path bad_attr = write_temp(
+      "attr.xml", "<mujoco><worldbody><geom size='1' colour='red'/></worldbody></mujoco>");
   for (const fs::path& p : {bad_xml, bad_attr}) {
     try {
       load_model(p);
@@ -181,7 +182,8 @@ TEST(MujocoEnv, TendonActuatorIsRefusedByName) {
   const auto m = load_model_from_string(R"(<mujoco><worldbody>
       <body><joint name="j" type="hinge"/><geom size="0.1"/></body></worldbody>
       <tendon><fixed name="t"><joint joint="j" coef="1"/></fixed></tendon>
-      <actuator><motor name="pull" tendon="t"/></actuator></mujoco>)", "tendon");
+      <actuator><motor name="pull" tendon="t"/></actuator></mujoco>)",
+                                        "tendon");
   try {
     MujocoEnv env(m, arm_task());
     FAIL();
@@ -255,7 +257,9 @@ TEST(MujocoEnv, FullConstraintBufferEndsTheEpisodeFlagged) {
       <geom type="plane" size="5 5 1"/>
       <body name="box" pos="0 0 0.2"><joint name="drop" type="slide" axis="0 0 1"/>
         <geom type="box" size="0.1 0.1 0.1"/></body></worldbody>
-      <actuator><motor joint="drop"/></actuator></mujoco>)", "crowded"), arm_task());
+      <actuator><motor joint="drop"/></actuator></mujoco>)",
+                                       "crowded"),
+                arm_task());
   env.reset(0);
   bool ended = false;
   for (int t = 0; t < 100 && !ended; ++t) {
@@ -376,7 +380,8 @@ TEST(MujocoEnv, VectorEnvOfCopiesMatchesSingleCopies) {
 
 TEST(MujocoEnv, VectorEnvAutoresetsDivergingCopies) {
   auto model = load_model_from_string(kDivergingXml, "blowup");
-  odm::env::VectorEnv<MujocoEnv> vec([&](odm::Index) { return MujocoEnv(model, arm_task()); }, 3, 2);
+  odm::env::VectorEnv<MujocoEnv> vec([&](odm::Index) { return MujocoEnv(model, arm_task()); }, 3,
+                                     2);
   vec.reset(0);
   odm::env::RowMatrix<double> a = odm::env::RowMatrix<double>::Ones(3, 1);
   for (int t = 0; t < 5; ++t) {

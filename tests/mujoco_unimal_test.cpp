@@ -100,7 +100,7 @@ TEST(Unimal, FiftyTwoFeaturesPerLimb) {
   env.task().observe(m, d, obs);
   const auto& g = obs.joints;
   for (int i = 0; i < 3; ++i) EXPECT_EQ(g(0, i), 0.0);  // torso relative to itself
-  const int limb0 = 2;  // body id of limb/0
+  const int limb0 = 2;                                  // body id of limb/0
   for (int i = 0; i < 3; ++i) EXPECT_EQ(g(1, i), d->xpos[3 * limb0 + i] - d->xpos[3 + i]);
   for (int i = 0; i < 4; ++i) EXPECT_EQ(g(1, 9 + i), d->xquat[4 * limb0 + i]);
   for (int i = 0; i < 3; ++i) EXPECT_EQ(g(1, 13 + i), m->body_pos[3 * limb0 + i]);
@@ -114,8 +114,8 @@ TEST(Unimal, FiftyTwoFeaturesPerLimb) {
   EXPECT_DOUBLE_EQ(g(1, 43), -0.05);  // joint pos
   EXPECT_NEAR(g(1, 46), -30 * M_PI / 180, 1e-12);
   EXPECT_DOUBLE_EQ(g(1, 47), 0.0);
-  EXPECT_DOUBLE_EQ(g(1, 49), 1.0);   // axis y
-  EXPECT_DOUBLE_EQ(g(1, 51), 300.0);  // gear
+  EXPECT_DOUBLE_EQ(g(1, 49), 1.0);                             // axis y
+  EXPECT_DOUBLE_EQ(g(1, 51), 300.0);                           // gear
   for (int i = 30; i < 41; ++i) EXPECT_EQ(g(1, i), 0.0) << i;  // absent limbx slot
   // limb/1's limbx slot: qpos at the top scales to 1; gear 150.
   EXPECT_DOUBLE_EQ(g(2, 30), 1.0);
@@ -196,7 +196,8 @@ TEST(Unimal, BadFilesAreNamed) {
   expect_error("<mujoco><option/></mujoco>", "no <worldbody>");
   expect_error("<mujoco><worldbody><body></worldbody></mujoco>", "bad.xml");
   std::string many = "<mujoco><worldbody><body name='torso/0'><freejoint/><geom size='.1'/>";
-  for (int i = 0; i < 12; ++i) many += "<body name='limb/" + std::to_string(i) + "'><geom size='.1'/></body>";
+  for (int i = 0; i < 12; ++i)
+    many += "<body name='limb/" + std::to_string(i) + "'><geom size='.1'/></body>";
   many += "</body></worldbody></mujoco>";
   expect_error(many, "more than 12");
   try {
@@ -231,7 +232,8 @@ TEST(Unimal, AllHundredBodiesLoadAndStep) {
     // Cross-check with the body's own metadata: dof actuators, num_limbs limbs plus the torso.
     std::ifstream meta(kUnimalDir / "metadata" / (stem + ".json"));
     ASSERT_TRUE(meta) << "no metadata";
-    const std::string text((std::istreambuf_iterator<char>(meta)), std::istreambuf_iterator<char>());
+    const std::string text((std::istreambuf_iterator<char>(meta)),
+                           std::istreambuf_iterator<char>());
     const int dof = json_int(text, "dof"), limbs = json_int(text, "num_limbs");
     EXPECT_EQ(mo.flat_action_size(), dof);
     Index present = 0;

@@ -14,17 +14,19 @@
 namespace {
 
 void print_morphology(const odm::env::Morphology& m) {
-  std::printf("body %s: K=%td joints, n=%td obs and m=%td actions per joint, x=%td extero, "
-              "n_s=%td, n_a=%td, masked obs %td, masked act %td\n",
-              m.name.c_str(), m.joints, m.obs_per_joint, m.act_per_joint, m.extero,
-              m.flat_obs_size(), m.flat_action_size(), m.obs_mask.size() - m.obs_mask.count(),
-              m.act_mask.size() - m.act_mask.count());
+  std::printf(
+      "body %s: K=%td joints, n=%td obs and m=%td actions per joint, x=%td extero, "
+      "n_s=%td, n_a=%td, masked obs %td, masked act %td\n",
+      m.name.c_str(), m.joints, m.obs_per_joint, m.act_per_joint, m.extero, m.flat_obs_size(),
+      m.flat_action_size(), m.obs_mask.size() - m.obs_mask.count(),
+      m.act_mask.size() - m.act_mask.count());
   std::printf("  %-3s %-22s %-6s %-10s %s\n", "k", "joint", "parent", "obs mask", "act mask");
   for (odm::Index k = 0; k < m.joints; ++k) {
     std::string om, am;
     for (odm::Index c = 0; c < m.obs_per_joint; ++c) om += m.obs_mask(k, c) ? '1' : '.';
     for (odm::Index c = 0; c < m.act_per_joint; ++c) am += m.act_mask(k, c) ? '1' : '.';
-    if (om.size() > 10) om = std::to_string(m.obs_mask.row(k).count()) + "/" + std::to_string(om.size());
+    if (om.size() > 10)
+      om = std::to_string(m.obs_mask.row(k).count()) + "/" + std::to_string(om.size());
     std::printf("  %-3td %-22s %-6td %-10s %s\n", k, m.joint_names[std::size_t(k)].c_str(),
                 m.parent[std::size_t(k)], om.c_str(), am.c_str());
   }
@@ -55,8 +57,10 @@ void run(Env& env, long steps, unsigned long seed) {
     }
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("random actions: %ld steps, %ld episodes ended (%ld diverged), last return %.3f, "
-              "%.0f steps/s\n", steps, episodes, diverged, last_return, double(steps) / secs);
+  std::printf(
+      "random actions: %ld steps, %ld episodes ended (%ld diverged), last return %.3f, "
+      "%.0f steps/s\n",
+      steps, episodes, diverged, last_return, double(steps) / secs);
 }
 
 }  // namespace

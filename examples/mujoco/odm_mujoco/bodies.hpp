@@ -20,8 +20,9 @@
 namespace odm::mujoco {
 
 inline const std::array<const char*, 8>& gym_task_names() {
-  static const std::array<const char*, 8> names = {"swimmer",  "reacher", "hopper",   "halfcheetah",
-                                                   "walker2d", "ant",     "humanoid", "humanoid_standup"};
+  static const std::array<const char*, 8> names = {"swimmer",     "reacher",         "hopper",
+                                                   "halfcheetah", "walker2d",        "ant",
+                                                   "humanoid",    "humanoid_standup"};
   return names;
 }
 
@@ -36,19 +37,45 @@ inline std::filesystem::path gym_body_file(const std::string& task,
 inline std::unique_ptr<Task> make_gym_task(const std::string& name) {
   const double inf = std::numeric_limits<double>::infinity();
   if (name == "hopper")
-    return std::make_unique<PlanarWalkerTask>(GymTask::Spec{"hopper", 4, 1000, 5e-3, 5e-3, false},
-                                              PlanarWalkerTask::Healthy{0.7, inf, -0.2, 0.2, 100.0});
+    return std::make_unique<PlanarWalkerTask>(GymTask::Spec{.name = "hopper",
+                                                            .frame_skip = 4,
+                                                            .max_steps = 1000,
+                                                            .qpos_noise = 5e-3,
+                                                            .qvel_noise = 5e-3},
+                                              PlanarWalkerTask::Healthy{.z_low = 0.7,
+                                                                        .z_high = inf,
+                                                                        .angle_low = -0.2,
+                                                                        .angle_high = 0.2,
+                                                                        .state_bound = 100.0});
   if (name == "walker2d")
-    return std::make_unique<PlanarWalkerTask>(GymTask::Spec{"walker2d", 4, 1000, 5e-3, 5e-3, false},
-                                              PlanarWalkerTask::Healthy{0.8, 2.0, -1.0, 1.0, inf});
+    return std::make_unique<PlanarWalkerTask>(
+        GymTask::Spec{.name = "walker2d",
+                      .frame_skip = 4,
+                      .max_steps = 1000,
+                      .qpos_noise = 5e-3,
+                      .qvel_noise = 5e-3},
+        PlanarWalkerTask::Healthy{
+            .z_low = 0.8, .z_high = 2.0, .angle_low = -1.0, .angle_high = 1.0, .state_bound = inf});
   if (name == "halfcheetah")
-    return std::make_unique<ForwardTask>(GymTask::Spec{"halfcheetah", 5, 1000, 0.1, 0.1, true}, 1, 0.1);
+    return std::make_unique<ForwardTask>(GymTask::Spec{.name = "halfcheetah",
+                                                       .frame_skip = 5,
+                                                       .max_steps = 1000,
+                                                       .qpos_noise = 0.1,
+                                                       .qvel_noise = 0.1,
+                                                       .qvel_normal = true},
+                                         /*first_obs_qpos=*/1, /*ctrl_weight=*/0.1);
   if (name == "swimmer")
-    return std::make_unique<ForwardTask>(GymTask::Spec{"swimmer", 4, 1000, 0.1, 0.1, false}, 2, 1e-4);
+    return std::make_unique<ForwardTask>(GymTask::Spec{.name = "swimmer",
+                                                       .frame_skip = 4,
+                                                       .max_steps = 1000,
+                                                       .qpos_noise = 0.1,
+                                                       .qvel_noise = 0.1},
+                                         /*first_obs_qpos=*/2, /*ctrl_weight=*/1e-4);
   if (name == "reacher") return std::make_unique<ReacherTask>();
   if (name == "ant") return std::make_unique<AntTask>();
   if (name == "humanoid") return std::make_unique<HumanoidTask>(HumanoidTask::Goal::walk);
-  if (name == "humanoid_standup") return std::make_unique<HumanoidTask>(HumanoidTask::Goal::standup);
+  if (name == "humanoid_standup")
+    return std::make_unique<HumanoidTask>(HumanoidTask::Goal::standup);
   std::string known;
   for (const char* n : gym_task_names()) known += std::string(known.empty() ? "" : ", ") + n;
   throw ValueError("odm::mujoco: unknown task '" + name + "' (known: " + known + ")");

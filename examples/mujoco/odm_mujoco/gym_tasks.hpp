@@ -20,7 +20,8 @@ namespace odm::mujoco {
 inline int body_id(const mjModel* m, const char* name) {
   const int id = mj_name2id(m, mjOBJ_BODY, name);
   if (id < 0)
-    throw ValueError("odm::mujoco: model '" + std::string(m->names) + "' has no body '" + name + "'");
+    throw ValueError("odm::mujoco: model '" + std::string(m->names) + "' has no body '" + name +
+                     "'");
   return id;
 }
 
@@ -32,8 +33,8 @@ class GymTask : public Task {
     std::string name;
     int frame_skip = 1;
     Index max_steps = 1000;
-    double qpos_noise = 0;     // qpos += U(-s, s)
-    double qvel_noise = 0;     // qvel += U(-s, s), or s * N(0, 1) when qvel_normal
+    double qpos_noise = 0;  // qpos += U(-s, s)
+    double qvel_noise = 0;  // qvel += U(-s, s), or s * N(0, 1) when qvel_normal
     bool qvel_normal = false;
   };
   GymTask(Spec spec, std::function<std::vector<Segment>(const mjModel*)> segments)
@@ -79,7 +80,8 @@ class GymTask : public Task {
 };
 
 namespace detail {
-// Gymnasium's healthy_reward: the task pays it every step while it runs.
+// Gymnasium's common shape: forward velocity + healthy reward - weighted control cost. With
+// terminate_when_unhealthy (the default) the healthy reward is paid on every step.
 inline double forward_reward_and_costs(double dx, double dt, double healthy, double ctrl_weight,
                                        std::span<const double> a) {
   return dx / dt + healthy - ctrl_weight * squared_norm(a);
@@ -94,7 +96,9 @@ inline bool all_finite(const double* x, int n) {
 // Hopper-v4 and Walker2d-v4: forward velocity of rootx + 1 - 1e-3 |a|^2.
 class PlanarWalkerTask : public GymTask {
  public:
-  struct Healthy { double z_low, z_high, angle_low, angle_high, state_bound; };
+  struct Healthy {
+    double z_low, z_high, angle_low, angle_high, state_bound;
+  };
   PlanarWalkerTask(Spec spec, Healthy h)
       : GymTask(std::move(spec),
                 [](const mjModel* m) {
@@ -114,8 +118,10 @@ class PlanarWalkerTask : public GymTask {
                    angle < healthy_.angle_high;
     // Hopper also bounds state_vector()[2:] (qpos[2:], qvel) to (-100, 100).
     if (std::isfinite(healthy_.state_bound)) {
-      for (int i = 2; i < m->nq; ++i) healthy = healthy && std::abs(d->qpos[i]) < healthy_.state_bound;
-      for (int i = 0; i < m->nv; ++i) healthy = healthy && std::abs(d->qvel[i]) < healthy_.state_bound;
+      for (int i = 2; i < m->nq; ++i)
+        healthy = healthy && std::abs(d->qpos[i]) < healthy_.state_bound;
+      for (int i = 0; i < m->nv; ++i)
+        healthy = healthy && std::abs(d->qvel[i]) < healthy_.state_bound;
     }
     return !healthy;
   }
@@ -153,13 +159,13 @@ class ForwardTask : public GymTask {
 class ReacherTask : public GymTask {
  public:
   ReacherTask()
-      : GymTask({"reacher", 2, 50, 0.1, 0.005, false}, [](const mjModel* m) {
-          return std::vector<Segment>{{Quantity::cos_qpos, 0, 2},
-                                      {Quantity::sin_qpos, 0, 2},
-                                      {Quantity::qpos, 2, m->nq},
-                                      {Quantity::qvel, 0, 2},
-                                      {Quantity::body_offset, body_id(m, "fingertip"),
-                                       body_id(m, "target")}};
+      : GymTask({.name = "reacher", .frame_skip = 2, .max_steps = 50}, [](const mjModel* m) {
+          return std::vector<Segment>{
+              {Quantity::cos_qpos, 0, 2},
+              {Quantity::sin_qpos, 0, 2},
+              {Quantity::qpos, 2, m->nq},
+              {Quantity::qvel, 0, 2},
+              {Quantity::body_offset, body_id(m, "fingertip"), body_id(m, "target")}};
         }) {}
   env::Morphology morphology(const mjModel* m) override {
     if (m->nq != 4 || m->nv != 4)
@@ -203,11 +209,17 @@ class ReacherTask : public GymTask {
 class AntTask : public GymTask {
  public:
   AntTask()
-      : GymTask({"ant", 5, 1000, 0.1, 0.1, true}, [](const mjModel* m) {
-          return std::vector<Segment>{{Quantity::qpos, 2, m->nq},
-                                      {Quantity::qvel, 0, m->nv},
-                                      {Quantity::cfrc_ext, 0, m->nbody, 1.0}};
-        }) {}
+      : GymTask({.name = "ant",
+                 .frame_skip = 5,
+                 .max_steps = 1000,
+                 .qpos_noise = 0.1,
+                 .qvel_noise = 0.1,
+                 .qvel_normal = true},
+                [](const mjModel* m) {
+                  return std::vector<Segment>{{Quantity::qpos, 2, m->nq},
+                                              {Quantity::qvel, 0, m->nv},
+                                              {Quantity::cfrc_ext, 0, m->nbody, 1.0}};
+                }) {}
   bool needs_contact_forces() const override { return true; }
   env::Morphology morphology(const mjModel* m) override {
     torso_ = body_id(m, "torso");
@@ -247,14 +259,16 @@ class HumanoidTask : public GymTask {
  public:
   enum class Goal { walk, standup };
   explicit HumanoidTask(Goal goal)
-      : GymTask({goal == Goal::walk ? "humanoid" : "humanoid_standup", 5, 1000, 1e-2, 1e-2, false},
+      : GymTask({.name = goal == Goal::walk ? "humanoid" : "humanoid_standup",
+                 .frame_skip = 5,
+                 .max_steps = 1000,
+                 .qpos_noise = 1e-2,
+                 .qvel_noise = 1e-2},
                 [](const mjModel* m) {
-                  return std::vector<Segment>{{Quantity::qpos, 2, m->nq},
-                                              {Quantity::qvel, 0, m->nv},
-                                              {Quantity::cinert, 0, m->nbody},
-                                              {Quantity::cvel, 0, m->nbody},
-                                              {Quantity::qfrc_actuator, 0, m->nv},
-                                              {Quantity::cfrc_ext, 0, m->nbody}};
+                  return std::vector<Segment>{
+                      {Quantity::qpos, 2, m->nq},          {Quantity::qvel, 0, m->nv},
+                      {Quantity::cinert, 0, m->nbody},     {Quantity::cvel, 0, m->nbody},
+                      {Quantity::qfrc_actuator, 0, m->nv}, {Quantity::cfrc_ext, 0, m->nbody}};
                 }),
         goal_(goal) {}
   bool needs_contact_forces() const override { return true; }
@@ -266,7 +280,8 @@ class HumanoidTask : public GymTask {
   }
   void reset(const mjModel* m, mjData* d, Rng& rng) override {
     if (goal_ == Goal::standup) {
-      // Lying on its back: the torso's up axis turned to -x (face up), centre 0.105 above the floor.
+      // Lying on its back: the torso's up axis turned to -x (face up), centre 0.105 above the
+      // floor.
       const double h = std::sqrt(0.5);
       const double pose[7] = {0, 0, 0.105, h, 0, -h, 0};
       for (int i = 0; i < 7; ++i) d->qpos[i] = pose[i];

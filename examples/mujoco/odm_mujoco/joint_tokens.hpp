@@ -3,9 +3,9 @@
 // A token is one body's actuated hinge/slide joints. A child body whose actuated joints continue
 // its parent token's joint (same name stem once an axis suffix such as "_x" or a trailing number
 // is removed, and axes orthogonal within about 6 degrees) joins that token: that is how MJCF
-// writes a 2- or 3-DOF joint as a chain of hinges (Gymnasium's humanoid abdomen_z/abdomen_y on one body,
-// abdomen_x on the next). Unactuated joints (hopper's rootx/rootz/rooty, reacher's target slides,
-// free joints) belong to the root state, not to a token. docs/design/0016-joint-tokens.md.
+// writes a 2- or 3-DOF joint as a chain of hinges (Gymnasium's humanoid abdomen_z/abdomen_y on one
+// body, abdomen_x on the next). Unactuated joints (hopper's rootx/rootz/rooty, reacher's target
+// slides, free joints) belong to the root state, not to a token. docs/design/0016-joint-tokens.md.
 #pragma once
 
 #include <mujoco/mujoco.h>
@@ -49,7 +49,8 @@ namespace detail {
 // Joint axes in the world frame at the reference pose (qpos0).
 inline std::vector<double> world_axes(const mjModel* m) {
   DataPtr d(mj_makeData(m));
-  if (!d) throw ValueError("odm::mujoco: mj_makeData failed for model '" + std::string(m->names) + "'");
+  if (!d)
+    throw ValueError("odm::mujoco: mj_makeData failed for model '" + std::string(m->names) + "'");
   mj_kinematics(m, d.get());
   return std::vector<double>(d->xaxis, d->xaxis + 3 * m->njnt);
 }
@@ -124,7 +125,8 @@ inline JointTokens actuated_joint_tokens(const mjModel* m) {
     if (token.joints.size() > 1) token.name = stem;
     token_of_body[std::size_t(b)] = t;
   }
-  for (const JointToken& t : out.tokens) out.max_joints = std::max(out.max_joints, int(t.joints.size()));
+  for (const JointToken& t : out.tokens)
+    out.max_joints = std::max(out.max_joints, int(t.joints.size()));
   return out;
 }
 

@@ -69,16 +69,30 @@ class ObservationLayout {
       const double c = s.clip;
       auto put = [&](double v) { flat[i++] = std::clamp(v, -c, c); };
       switch (s.quantity) {
-        case Quantity::qpos: for (int k = s.begin; k < s.end; ++k) put(d->qpos[k]); break;
-        case Quantity::cos_qpos: for (int k = s.begin; k < s.end; ++k) put(std::cos(d->qpos[k])); break;
-        case Quantity::sin_qpos: for (int k = s.begin; k < s.end; ++k) put(std::sin(d->qpos[k])); break;
-        case Quantity::qvel: for (int k = s.begin; k < s.end; ++k) put(d->qvel[k]); break;
-        case Quantity::cinert: for (int k = 10 * s.begin; k < 10 * s.end; ++k) put(d->cinert[k]); break;
-        case Quantity::cvel: for (int k = 6 * s.begin; k < 6 * s.end; ++k) put(d->cvel[k]); break;
+        case Quantity::qpos:
+          for (int k = s.begin; k < s.end; ++k) put(d->qpos[k]);
+          break;
+        case Quantity::cos_qpos:
+          for (int k = s.begin; k < s.end; ++k) put(std::cos(d->qpos[k]));
+          break;
+        case Quantity::sin_qpos:
+          for (int k = s.begin; k < s.end; ++k) put(std::sin(d->qpos[k]));
+          break;
+        case Quantity::qvel:
+          for (int k = s.begin; k < s.end; ++k) put(d->qvel[k]);
+          break;
+        case Quantity::cinert:
+          for (int k = 10 * s.begin; k < 10 * s.end; ++k) put(d->cinert[k]);
+          break;
+        case Quantity::cvel:
+          for (int k = 6 * s.begin; k < 6 * s.end; ++k) put(d->cvel[k]);
+          break;
         case Quantity::qfrc_actuator:
           for (int k = s.begin; k < s.end; ++k) put(d->qfrc_actuator[k]);
           break;
-        case Quantity::cfrc_ext: for (int k = 6 * s.begin; k < 6 * s.end; ++k) put(d->cfrc_ext[k]); break;
+        case Quantity::cfrc_ext:
+          for (int k = 6 * s.begin; k < 6 * s.end; ++k) put(d->cfrc_ext[k]);
+          break;
         case Quantity::body_offset:
           for (int k = 0; k < 3; ++k) put(d->xpos[3 * s.begin + k] - d->xpos[3 * s.end + k]);
           break;
@@ -100,7 +114,10 @@ class ObservationLayout {
       kinds.push_back(q);
       return Index(kinds.size() - 1);
     };
-    struct Cell { int joint; Index column_block; };
+    struct Cell {
+      int joint;
+      Index column_block;
+    };
     std::vector<Cell> cells;  // per flat entry; joint -1 = exteroception
     for (const Segment& s : segments_) {
       for (Index k = 0; k < width(s); ++k) {
@@ -150,7 +167,8 @@ class ObservationLayout {
       const int j = joint_of[std::size_t(a)];
       mo.flat_action.emplace_back(tokens.token_of_joint[std::size_t(j)],
                                   tokens.slot_of_joint[std::size_t(j)]);
-      mo.act_mask(tokens.token_of_joint[std::size_t(j)], tokens.slot_of_joint[std::size_t(j)]) = true;
+      mo.act_mask(tokens.token_of_joint[std::size_t(j)], tokens.slot_of_joint[std::size_t(j)]) =
+          true;
       const bool limited = m->actuator_ctrllimited[a];
       const double inf = std::numeric_limits<double>::infinity();
       mo.action_low[a] = limited ? m->actuator_ctrlrange[2 * a] : -inf;
@@ -165,17 +183,28 @@ class ObservationLayout {
  private:
   static int limit_of(const mjModel* m, Quantity q) {
     switch (q) {
-      case Quantity::qpos: case Quantity::cos_qpos: case Quantity::sin_qpos: return m->nq;
-      case Quantity::qvel: case Quantity::qfrc_actuator: return m->nv;
-      default: return m->nbody;
+      case Quantity::qpos:
+      case Quantity::cos_qpos:
+      case Quantity::sin_qpos:
+        return m->nq;
+      case Quantity::qvel:
+      case Quantity::qfrc_actuator:
+        return m->nv;
+      default:
+        return m->nbody;
     }
   }
   static Index width(const Segment& s) {
     switch (s.quantity) {
-      case Quantity::cinert: return 10 * Index(s.end - s.begin);
-      case Quantity::cvel: case Quantity::cfrc_ext: return 6 * Index(s.end - s.begin);
-      case Quantity::body_offset: return 3;
-      default: return s.end - s.begin;
+      case Quantity::cinert:
+        return 10 * Index(s.end - s.begin);
+      case Quantity::cvel:
+      case Quantity::cfrc_ext:
+        return 6 * Index(s.end - s.begin);
+      case Quantity::body_offset:
+        return 3;
+      default:
+        return s.end - s.begin;
     }
   }
   // The hinge/slide joint whose single qpos entry is at `index`, or -1.

@@ -74,7 +74,8 @@ class UnimalTask : public Task {
     limbs_ = m->nbody - 1;
     if (limbs_ < 1) fail("has no body");
     if (limbs_ > kUnimalMaxLimbs)
-      fail("has " + std::to_string(limbs_) + " bodies, more than " + std::to_string(kUnimalMaxLimbs));
+      fail("has " + std::to_string(limbs_) + " bodies, more than " +
+           std::to_string(kUnimalMaxLimbs));
     torso_ = 1;
     joint_slot_.assign(std::size_t(limbs_) * 2, -1);
     gear_of_joint_.assign(std::size_t(m->njnt), 0.0);
@@ -87,7 +88,8 @@ class UnimalTask : public Task {
         if (m->jnt_type[j] != mjJNT_HINGE || slot < 0)
           fail("joint '" + jn + "' is not a hinge named limbx/N or limby/N");
         int& cell = joint_slot_[std::size_t(2 * (b - 1) + slot)];
-        if (cell >= 0) fail("body '" + body_name(m, b) + "' has two " + jn.substr(0, 5) + " joints");
+        if (cell >= 0)
+          fail("body '" + body_name(m, b) + "' has two " + jn.substr(0, 5) + " joints");
         cell = j;
       }
     }
@@ -107,8 +109,9 @@ class UnimalTask : public Task {
         mo.obs_mask.row(k).head(kUnimalLimbFeatures).setConstant(true);
         for (int s = 0; s < 2; ++s)
           if (joint_slot_[std::size_t(2 * k + s)] >= 0)
-            mo.obs_mask.row(k).segment(kUnimalLimbFeatures + s * kUnimalJointFeatures,
-                                       kUnimalJointFeatures).setConstant(true);
+            mo.obs_mask.row(k)
+                .segment(kUnimalLimbFeatures + s * kUnimalJointFeatures, kUnimalJointFeatures)
+                .setConstant(true);
       } else {
         mo.parent.push_back(-1);
         mo.joint_names.push_back("padding/" + std::to_string(k));
@@ -126,7 +129,8 @@ class UnimalTask : public Task {
         for (int s = 0; s < 2; ++s)
           if (j >= 0 && joint_slot_[std::size_t(2 * k + s)] == j) token = int(k), slot = s;
       const char* an = mj_id2name(m, mjOBJ_ACTUATOR, a);
-      if (token < 0) fail("actuator '" + std::string(an ? an : "?") + "' does not drive a limb joint");
+      if (token < 0)
+        fail("actuator '" + std::string(an ? an : "?") + "' does not drive a limb joint");
       if (mo.act_mask(token, slot)) fail("two actuators drive joint '" + joint_name(m, j) + "'");
       mo.act_mask(token, slot) = true;
       mo.flat_action.emplace_back(token, slot);
@@ -141,7 +145,8 @@ class UnimalTask : public Task {
   }
 
   void reset(const mjModel* m, mjData* d, Rng& rng) override {
-    // Our choice (MetaMorph's is not in the facts): hinge angles and all velocities += U(-0.1, 0.1).
+    // Our choice (MetaMorph's is not in the facts): hinge angles and all velocities += U(-0.1,
+    // 0.1).
     std::uniform_real_distribution<double> u(-0.1, 0.1);
     for (int j = 0; j < m->njnt; ++j)
       if (m->jnt_type[j] == mjJNT_HINGE) d->qpos[m->jnt_qposadr[j]] += u(rng);
@@ -160,7 +165,8 @@ class UnimalTask : public Task {
       mj_objectVelocity(m, d, mjOBJ_BODY, b, vel, 0);
       for (int i = 0; i < 3; ++i) f[3 + i] = vel[3 + i], f[6 + i] = vel[i];
       for (int i = 0; i < 4; ++i) f[9 + i] = d->xquat[4 * b + i];
-      for (int i = 0; i < 3; ++i) f[13 + i] = m->body_pos[3 * b + i], f[16 + i] = m->body_ipos[3 * b + i];
+      for (int i = 0; i < 3; ++i)
+        f[13 + i] = m->body_pos[3 * b + i], f[16 + i] = m->body_ipos[3 * b + i];
       for (int i = 0; i < 4; ++i) f[19 + i] = m->body_iquat[4 * b + i];
       const int g = m->body_geomadr[b];
       for (int i = 0; i < 4; ++i) f[23 + i] = m->geom_quat[4 * g + i];
