@@ -32,6 +32,12 @@ using namespace odm::mujoco;
 using odm::Index;
 using Clock = std::chrono::steady_clock;
 
+inline std::chrono::nanoseconds process_cpu_time() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return std::chrono::seconds(ts.tv_sec) + std::chrono::nanoseconds(ts.tv_nsec);
+}
+
 // CPU time of the calling thread: on this shared 2-core machine wall time also counts the time
 // other processes hold the core, which is noise for a one-thread comparison.
 struct ThreadClock {
@@ -163,12 +169,15 @@ void BM_vector_speedup(benchmark::State& state, const std::string& body) {
   odm::env::RowMatrix<double> a(kCopies, n);
   std::copy(values.begin(), values.end(), a.data());
   Clock::duration t1{}, t2{};
+  std::chrono::nanoseconds cpu2{};
   for (auto _ : state) {
     const auto start = Clock::now();
     for (int i = 0; i < kVectorBurst; ++i) one.step(a);
     const auto middle = Clock::now();
+    const auto cpu_middle = process_cpu_time();
     for (int i = 0; i < kVectorBurst; ++i) two.step(a);
     const auto end = Clock::now();
+    cpu2 += process_cpu_time() - cpu_middle;
     t1 += middle - start;
     t2 += end - middle;
   }
@@ -176,6 +185,10 @@ void BM_vector_speedup(benchmark::State& state, const std::string& body) {
   state.counters["speedup"] = double(t1.count()) / double(t2.count());
   state.counters["steps/s_1_thread"] = steps / std::chrono::duration<double>(t1).count();
   state.counters["steps/s_2_threads"] = steps / std::chrono::duration<double>(t2).count();
+  // Cores this process got while running 2 threads (CPU time / wall time): below 2 the machine
+  // was busy with other work and the speedup above is bounded by it, not by the VectorEnv.
+  state.counters["cores_used_2_threads"] =
+      std::chrono::duration<double>(cpu2).count() / std::chrono::duration<double>(t2).count();
 }
 
 // The first Unimal-100 body (by name), or "" when the data folder is absent.
