@@ -1,8 +1,13 @@
 # The MuJoCo adapter (Debian's libmujoco-dev 2.2.2): header-only, in odm_mujoco/, as the INTERFACE
 # target odm_mujoco; the library under include/odm never includes MuJoCo.
+option(ODM_BUILD_MUJOCO "Build the MuJoCo adapter, its tests and benchmarks when MuJoCo is found" ON)
+if(NOT ODM_BUILD_MUJOCO)
+  message(STATUS "odm: MuJoCo adapter off (ODM_BUILD_MUJOCO=OFF)")
+  return()
+endif()
 find_path(MUJOCO_INCLUDE_DIR mujoco/mujoco.h)
 find_library(MUJOCO_LIBRARY mujoco)
-if(NOT MUJOCO_INCLUDE_DIR OR NOT MUJOCO_LIBRARY)
+if(NOT MUJOCO_INCLUDE_DIR OR NOT MUJOCO_LIBRARY OR NOT EXISTS "${MUJOCO_INCLUDE_DIR}/mujoco/mujoco.h")
   message(STATUS "odm: MuJoCo not found (need mujoco/mujoco.h and libmujoco; Debian: apt install "
                  "libmujoco-dev): the MuJoCo adapter, its tests and benchmarks are not built")
   return()

@@ -16,6 +16,12 @@
 #include <stdexcept>
 #include <string>
 
+// The adapter relies on 2.2's API and behaviour (mjVFS, the silent reset on divergence, warning
+// counters); MuJoCo 2.3+ changed several of them.
+#if !defined(mjVERSION_HEADER) || mjVERSION_HEADER < 220 || mjVERSION_HEADER >= 230
+#error "odm_mujoco is written for MuJoCo 2.2.x (Debian bookworm's libmujoco-dev 2.2.2)"
+#endif
+
 namespace odm::mujoco {
 
 // MuJoCo reported an error (mju_error) while simulating; the message is MuJoCo's.
@@ -41,6 +47,9 @@ inline void keep_warning(const char* message) {
 inline void install_handlers() {
   static std::once_flag once;
   std::call_once(once, [] {
+    if (mj_version() != mjVERSION_HEADER)
+      throw SimulatorError("odm::mujoco: libmujoco is version " + std::to_string(mj_version()) +
+                           " but its headers say " + std::to_string(mjVERSION_HEADER));
     mju_user_error = +[](const char* message) { detail::throw_on_error(message); };
     mju_user_warning = detail::keep_warning;
   });
