@@ -114,6 +114,12 @@ if(TARGET odm_mujoco)
   add_test(NAME example.env_info_hopper COMMAND env_info --body hopper --steps 500)
   set_tests_properties(example.env_info_hopper PROPERTIES
     PASS_REGULAR_EXPRESSION "body hopper: K=3 joints, n=2 obs and m=1 actions per joint, x=5 extero, n_s=11, n_a=3.*random actions: 500 steps")
+  set(ODM_SMOKE_UNIMAL "${ODM_DATA_DIR}/unimal-100/xml/floor-1409-0-12-01-12-30-07.xml")
+  if(EXISTS "${ODM_SMOKE_UNIMAL}")
+    add_test(NAME example.env_info_unimal COMMAND env_info --unimal ${ODM_SMOKE_UNIMAL} --steps 300)
+    set_tests_properties(example.env_info_unimal PROPERTIES
+      PASS_REGULAR_EXPRESSION "K=12 joints, n=52 obs and m=2 actions per joint, x=0 extero, n_s=391, n_a=11")
+  endif()
   add_test(NAME example.env_info_rejects_unknown_body COMMAND env_info --body hoper)
   set_tests_properties(example.env_info_rejects_unknown_body PROPERTIES
     PASS_REGULAR_EXPRESSION "unknown task 'hoper'")
