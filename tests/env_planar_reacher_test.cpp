@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
+#include <random>
 #include <limits>
 #include <numbers>
 #include <string>
@@ -147,18 +149,18 @@ TEST(PlanarReacher, RewardOnAHandSetStateWithoutAction) {
 
 TEST(PlanarReacher, DynamicsAndControlCostByHand) {
   // From rest with u = 0.5 on joint 0 and -0.5 on joint 1, two semi-implicit Euler substeps of
-  // 0.01 s with I 1, gear 20, damping 4: v1 = 0.1, q1 = 0.001; v2 = 0.1 + 0.01 (10 - 0.4) =
-  // 0.196, q2 = 0.001 + 0.00196 = 0.00296.
+  // 0.01 s with I 0.1, gear 20, damping 1: v1 = 0.01 * 10 / 0.1 = 1, q1 = 0.01;
+  // v2 = 1 + 0.01 (10 - 1) / 0.1 = 1.9, q2 = 0.01 + 0.019 = 0.029.
   PlanarReacher env = reacher(2);
   const std::vector<double> q(2, 0.0), v(2, 0.0), a{0.5, -0.5};
   env.set_state(q, v, 0.0, 0.2);
   const Step& s = env.step(a);
-  EXPECT_NEAR(env.qvel()[0], 0.196, 1e-15);
-  EXPECT_NEAR(env.q()[0], 0.00296, 1e-15);
-  EXPECT_NEAR(env.qvel()[1], -0.196, 1e-15);
-  EXPECT_NEAR(env.q()[1], -0.00296, 1e-15);
+  EXPECT_NEAR(env.qvel()[0], 1.9, 1e-14);
+  EXPECT_NEAR(env.q()[0], 0.029, 1e-15);
+  EXPECT_NEAR(env.qvel()[1], -1.9, 1e-14);
+  EXPECT_NEAR(env.q()[1], -0.029, 1e-15);
   // Fingertip by hand from those angles, then reward = -distance - 1.0 * (0.25 + 0.25).
-  const double L = 0.105, q0 = 0.00296, q1 = -0.00296;
+  const double L = 0.105, q0 = 0.029, q1 = -0.029;
   const double x = L * std::cos(q0) + L * std::cos(q0 + q1), y = L * std::sin(q0) + L * std::sin(q0 + q1);
   EXPECT_NEAR(s.reward, -std::hypot(x - 0.0, y - 0.2) - 0.5, 1e-14);
 
@@ -200,9 +202,9 @@ TEST(PlanarReacher, TerminatesWithinTheSuccessRadius) {
   EXPECT_FALSE(env.step(a).terminated);
 }
 
-TEST(PlanarReacher, AHugeVelocityDivergesAndEndsTheEpisode) {
+TEST(PlanarReacher, AnInfiniteVelocityDivergesAndEndsTheEpisode) {
   PlanarReacher env = reacher(2);
-  const std::vector<double> q(2, 0.0), v{1e308, 0.0}, a(2, 0.0);
+  const std::vector<double> q(2, 0.0), v{kInf, 0.0}, a(2, 0.0);
   env.set_state(q, v, 0.1, 0.1);
   const Step& s = env.step(a);
   EXPECT_TRUE(s.diverged);
@@ -268,6 +270,51 @@ TEST(PlanarReacher, TargetsAreInsideTheReachableDisc) {
   }
   EXPECT_LE(largest, 0.2);
   EXPECT_GT(largest, 0.19);  // and they do spread over it
+}
+
+// The task is learnable: the reward separates doing nothing from flailing, and reaching from doing
+// nothing. Mean 50-step returns over 20 episodes of three policies: uniform random actions, zero
+// actions, and a Jacobian-transpose controller a = clip(10 J^T (target - tip) - 0.03 qvel), which a
+// policy can represent from its observation. These give the PPO learning test its thresholds.
+double mean_return(Index links, int policy) {
+  PlanarReacherConfig c;
+  c.links = links;
+  PlanarReacher env(c);
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const auto width = static_cast<std::size_t>(links);
+  std::vector<double> a(width), phi(width);
+  double total = 0;
+  for (int episode = 0; episode < 20; ++episode) {
+    env.reset(1000 + std::uint64_t(episode));
+    for (int t = 0; t < 50; ++t) {
+      const Eigen::Vector2d e = env.target() - env.fingertip();
+      double p = 0;
+      for (Index k = 0; k < links; ++k) phi[std::size_t(k)] = (p += env.q()[k]);
+      for (Index k = 0; k < links; ++k) {
+        double jte = 0;  // (J^T e)_k: joint k moves every link from k on
+        for (Index j = k; j < links; ++j)
+          jte += env.link_length() * (-std::sin(phi[std::size_t(j)]) * e.x() +
+                                      std::cos(phi[std::size_t(j)]) * e.y());
+        a[std::size_t(k)] = policy == 0   ? u(rng)
+                            : policy == 1 ? 0.0
+                                          : std::clamp(10 * jte - 0.03 * env.qvel()[k], -1.0, 1.0);
+      }
+      total += env.step(a).reward;
+    }
+  }
+  return total / 20;
+}
+
+TEST(PlanarReacher, ReachingBeatsStillnessWhichBeatsRandomActions) {
+  for (Index links : {2, 5}) {
+    const double random = mean_return(links, 0), still = mean_return(links, 1),
+                 reach = mean_return(links, 2);
+    std::printf("planar_reacher%ld, mean return of 50 steps: random %.2f, zero %.2f, reaching %.2f\n",
+                long(links), random, still, reach);
+    EXPECT_LT(random, still - 20);
+    EXPECT_GT(reach, still + 4);
+  }
 }
 
 // TimeLimit ------------------------------------------------------------------------------------

@@ -38,9 +38,10 @@ struct PlanarReacherConfig {
   double target_radius = 0.2;   // targets are uniform in this disc around the base
   double timestep = 0.01;       // seconds per substep
   int frame_skip = 2;           // substeps per step
-  double inertia = 1.0;         // per joint
+  double inertia = 0.1;         // per joint: a time constant inertia / damping of 5 steps
   double gear = 20.0;           // torque at |u| = 1
-  double damping = 4.0;         // so |qvel| settles at gear / damping = 5 rad/s under full torque
+  double damping = 1.0;         // |qvel| settles at gear / damping |u| = 20 |u| rad/s, so small
+                                // actions reach the target in a few steps, as in Gymnasium's
   double joint_limit = 3.0;     // |q_k| for k >= 1 (Gymnasium: joint1 +-3 rad)
   double wrist_stiffness = 10;  // spring of the passive wrist
   double control_cost = 1.0;    // c in the reward
@@ -134,7 +135,8 @@ class PlanarReacher {
   }
 
   // Sets the state by hand (for tests and demonstrations) and returns its observation; the next
-  // step() continues from it. NaN is refused; a huge value is allowed (it can diverge).
+  // step() continues from it. NaN is refused; an infinite q or qvel is allowed, so that a test
+  // can make the next step diverge (reported as diverged and terminated).
   const Observation& set_state(std::span<const double> q, std::span<const double> qvel,
                                double target_x, double target_y) {
     const std::string who = "odm::env::PlanarReacher::set_state: ";
