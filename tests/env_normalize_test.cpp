@@ -1,10 +1,15 @@
 // Vector-level normalisation: RunningMeanStd against a direct computation, NormalizeObservation
 // (statistics, clipping, grid/flat agreement, freezing, checkpoint state) and ScaleReward
 // against hand computations.
+#include "env_allocation_counter.hpp"  // first: replaces the allocators
+
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
+#include <new>
 #include <random>
 #include <vector>
 
@@ -13,6 +18,7 @@
 #include "odm/env/scale_reward.hpp"
 #include "odm/env/time_limit.hpp"
 #include "odm/env/vector_env.hpp"
+
 
 namespace odm::env {
 namespace {
@@ -324,6 +330,30 @@ TEST(VectorWrappers, StackAndSatisfyTheConcept) {
   EXPECT_EQ(both.flat_observations(), norm.flat_observations());
   EXPECT_EQ(norm.statistics().count(), 4.0);  // reset and one step, two copies each
   EXPECT_EQ(both.statistics().count(), 2.0);
+}
+
+TEST(VectorWrappers, SteadyStateStepAllocatesNothing) {
+  VectorEnv<Body> inner([](Index) { return body(5); }, 4, 2);
+  NormalizeObservation norm(inner);
+  ScaleReward both(norm, 0.99);
+  both.reset(2);
+  const RowMatrix<double> a = actions_at(0, 4, both.morphology().flat_action_size());
+  for (int t = 0; t < 12; ++t) both.step(a);
+  long steady = 0, copying = 0;
+  {
+    test::AllocationWindow window;
+    for (int t = 0; t < 30; ++t) both.step(a);  // six episode ends per copy
+    steady = window.count();
+  }
+  RunningMeanStd::State fresh;
+  {
+    test::AllocationWindow window;
+    fresh = both.state();  // copies two Eigen vectors: the counter must see them
+    copying = window.count();
+  }
+  EXPECT_EQ(steady, 0);
+  EXPECT_GE(copying, ODM_TEST_COUNTS_MALLOC ? 1 : 0);
+  EXPECT_EQ(fresh.count, both.statistics().count());
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
 // VectorEnv: determinism across thread counts, the autoreset rule, errors carried out of the
 // workers with the copy index, and a steady-state step that allocates nothing.
+#include "env_allocation_counter.hpp"  // first: replaces the allocators
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -18,20 +20,6 @@
 #include "odm/env/time_limit.hpp"
 #include "odm/env/vector_env.hpp"
 
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-// Counts every operator new in the process while a test window is open (all threads).
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace odm::env {
 namespace {
@@ -287,17 +275,22 @@ TEST(VectorEnv, SteadyStateStepAllocatesNothing) {
   v.reset(9);
   const RowMatrix<double> a = actions_at(0, 6, 4) * 3.0;  // also exercises clipping
   for (int t = 0; t < 12; ++t) v.step(a);  // warm-up, including autoresets
-  g_allocations = 0;
-  g_counting = true;
-  for (int t = 0; t < 40; ++t) v.step(a);  // 8 episode ends per copy
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
-  // The counter sees allocations at all (otherwise the check above could not fail).
-  g_counting = true;
-  std::vector<double>* p = new std::vector<double>(3);
-  g_counting = false;
-  delete p;
-  EXPECT_GE(g_allocations.load(), 1);
+  long steady = 0, seen = 0;
+  {
+    test::AllocationWindow window;
+    for (int t = 0; t < 40; ++t) v.step(a);  // 8 episode ends per copy
+    steady = window.count();
+  }
+  {
+    test::AllocationWindow window;  // the counter sees allocations at all, Eigen's included
+    std::vector<double>* p = new std::vector<double>(3);
+    delete p;
+    Eigen::VectorXd x(100);
+    x.setZero();
+    seen = window.count();
+  }
+  EXPECT_EQ(steady, 0);
+  EXPECT_GE(seen, ODM_TEST_COUNTS_MALLOC ? 3 : 2);
 }
 
 }  // namespace
