@@ -4,7 +4,9 @@
 // model) can be tested and trained without MuJoCo, on a body with a real per-joint morphology.
 // It follows Gymnasium's Reacher (reward -|fingertip - target| - c |a|^2, no termination, frame
 // skip 2 x 0.01 s; the time limit is TimeLimit's job), generalised to N = 2..8 links, with N = 2
-// giving the paper's reacher layout (K 2, n 3, m 1, x 5, n_s 11, n_a 2).
+// giving the paper's reacher layout (K 2, n 3, m 1, x 5, n_s 11, n_a 2). One difference: the
+// distance is measured after the step (Gymnasium measures it before), so a reward describes the
+// state the action led to.
 //
 // Per joint k (n = 3): cos q_k, sin q_k, qvel_k (q_k relative to the previous link).
 // Exteroception (x = 5): target x, y, then fingertip - target x, y, z (z is 0: the arm is planar).

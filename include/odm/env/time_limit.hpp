@@ -6,8 +6,8 @@
 
 #include <cstdint>
 #include <span>
-#include <utility>
 #include <string>
+#include <utility>
 
 #include "odm/env/environment.hpp"
 

@@ -17,6 +17,7 @@
 // unknown state, so the next step() requires a reset().
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <exception>
 #include <functional>
