@@ -209,6 +209,7 @@ std::string error_of(F&& f) {
 TEST(VectorEnv, BadActionsAreRefusedWithTheCopyIndex) {
   VectorEnv<Reacher> v([](Index) { return make_reacher(2, 50); }, 5, 2);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(5, 2)), UsageError);  // before reset
+  EXPECT_THROW((void)v.observation(0), UsageError);
   v.reset(0);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(4, 2)), ShapeError);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(5, 3)), ShapeError);
@@ -256,6 +257,30 @@ TEST(VectorEnv, ForeignExceptionsCarryTheCopyIndex) {
   v.reset(0);
   const std::string msg = error_of([&] { v.step(RowMatrix<double>::Zero(4, 2)); });
   EXPECT_NE(msg.find("VectorEnv copy 2 of 4: simulator blew up"), std::string::npos) << msg;
+}
+
+// An environment whose observations do not have its morphology's sizes.
+struct Misshapen {
+  PlanarReacher body;
+  Observation wrong;
+  const Morphology& morphology() const { return body.morphology(); }
+  const Observation& reset(std::uint64_t) {
+    wrong.joints.setZero(2, 3);
+    wrong.extero.setZero(5);
+    wrong.flat.setZero(7);  // should be 11
+    return wrong;
+  }
+  const Step& step(std::span<const double> a) { return body.step(a); }
+};
+
+TEST(VectorEnv, MisshapenObservationsAreRefusedNotCopied) {
+  VectorEnv<Misshapen> v([](Index) { return Misshapen{}; }, 2, 2);
+  const std::string msg = error_of([&] { v.reset(0); });
+  EXPECT_NE(msg.find("VectorEnv copy 0 of 2: odm::env: observation of body 'planar_reacher2' has "
+                     "grid 2x3, extero 5, flat 7; its morphology says 2x3, 5, 11"),
+            std::string::npos)
+      << msg;
+  EXPECT_THROW(v.step(RowMatrix<double>::Zero(2, 2)), UsageError);
 }
 
 TEST(VectorEnv, RefusesMixedBodiesAndBadSizes) {

@@ -60,4 +60,16 @@ inline void check_action(const Morphology& m, std::span<const double> action) {
                        "' is " + std::to_string(action[i]));
 }
 
+// Throws ShapeError if an observation's grid, exteroception or flat vector does not have the
+// sizes the morphology gives (VectorEnv checks every observation it takes from a copy).
+inline void check_observation(const Morphology& m, const Observation& o) {
+  if (o.joints.rows() != m.joints || o.joints.cols() != m.obs_per_joint ||
+      o.extero.size() != m.extero || o.flat.size() != m.flat_obs_size())
+    throw ShapeError("odm::env: observation of body '" + m.name + "' has grid " +
+                     shape_string(o.joints.rows(), o.joints.cols()) + ", extero " +
+                     std::to_string(o.extero.size()) + ", flat " + std::to_string(o.flat.size()) +
+                     "; its morphology says " + shape_string(m.joints, m.obs_per_joint) + ", " +
+                     std::to_string(m.extero) + ", " + std::to_string(m.flat_obs_size()));
+}
+
 }  // namespace odm::env

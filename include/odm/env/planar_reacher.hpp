@@ -53,7 +53,8 @@ struct PlanarReacherConfig {
 
 class PlanarReacher {
  public:
-  explicit PlanarReacher(PlanarReacherConfig config = {}) : cfg_(config) {
+  PlanarReacher() : PlanarReacher(PlanarReacherConfig{}) {}
+  explicit PlanarReacher(PlanarReacherConfig config) : cfg_(config) {
     const std::string who = "odm::env::PlanarReacher: ";
     if (cfg_.links < 2 || cfg_.links > 8)
       throw ValueError(who + "links must be in 2..8, got " + std::to_string(cfg_.links));

@@ -1,9 +1,10 @@
 // VectorEnv: N copies of an environment stepped together on a persistent thread pool.
 //
 // Threads (the caller included; no more than there are copies) claim copies from a shared counter
-// in small runs, so a thread the OS deschedules does not hold up the step (thread_pool.hpp). Copy i is reset with seed + i; its later episodes start from seeds drawn from a
-// per-copy std::mt19937_64 seeded with seed + i, so a run is a function of the seed alone and
-// not of the thread count.
+// in small runs, so a thread the OS deschedules does not hold up the step (thread_pool.hpp).
+// Copy i is reset with seed + i; its later episodes start from seeds drawn from a per-copy
+// std::mt19937_64 seeded with seed + i, so a run is a function of the seed alone and not of the
+// thread count.
 //
 // Autoreset rule (docs/design/0011): a copy whose episode ends in step() is reset inside that
 // step. Then observation(i) is the new episode's first observation, final_observation(i) the
@@ -97,7 +98,11 @@ class VectorEnv {
     ready_ = true;
   }
 
-  const Observation& observation(Index i) const { return *current_[at(i)]; }
+  const Observation& observation(Index i) const {
+    const Observation* o = current_[at(i)];
+    if (o == nullptr) throw UsageError("odm::env::VectorEnv::observation: call reset() first");
+    return *o;
+  }
   const Observation& final_observation(Index i) const { return final_[at(i)]; }
   double reward(Index i) const { return rewards_[Index(at(i))]; }
   bool terminated(Index i) const { return terminated_[at(i)] != 0; }
@@ -160,6 +165,7 @@ class VectorEnv {
     const std::span<const double> action(actions_->data() + i * na, std::size_t(na));
     check_action(morph_, action);  // even if the environment forgets to
     const Step& s = envs_[c].step(action);
+    check_observation(morph_, s.observation);
     rewards_[i] = s.reward;
     terminated_[c] = s.terminated || s.diverged;
     truncated_[c] = s.truncated;
@@ -178,6 +184,7 @@ class VectorEnv {
   }
 
   void begin_episode(Index i, const Observation& first) {
+    check_observation(morph_, first);
     const std::size_t c = std::size_t(i);
     current_[c] = &first;
     running_return_[c] = 0;
