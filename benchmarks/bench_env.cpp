@@ -6,7 +6,9 @@
 // BM_vector_env_speedup measures that ratio directly: each iteration alternates a burst of steps on
 // a 1-thread and a 2-thread VectorEnv, so both see the same machine load, and reports
 // `speedup` = time(1 thread) / time(2 threads). BM_vector_env/<threads> give the plain rates.
-// BM_single_step gives the cost of one environment step (what the frame skip buys).
+// BM_single_step gives the cost of one environment step (what the frame skip buys), and
+// BM_vector_env_cheap_body/<threads> the default body, whose steps are too cheap to split: there
+// the pool's dispatch cost shows.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -66,6 +68,20 @@ void BM_vector_env(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * kCopies);  // environment steps
 }
 
+// The default 2-link body (frame skip 2, well under a microsecond a step): what dispatch costs.
+void BM_vector_env_cheap_body(benchmark::State& state) {
+  using Cheap = TimeLimit<PlanarReacher>;
+  VectorEnv<Cheap> v([](Index) { return Cheap(PlanarReacher{}, 50); }, kCopies,
+                     int(state.range(0)));
+  v.reset(0);
+  const RowMatrix<double> a = random_actions(kCopies, v.morphology().flat_action_size());
+  for (auto _ : state) {
+    v.step(a);
+    benchmark::DoNotOptimize(v.rewards().data());
+  }
+  state.SetItemsProcessed(state.iterations() * kCopies);
+}
+
 void BM_vector_env_speedup(benchmark::State& state) {
   VectorEnv<Body> one(make_body, kCopies, 1), two(make_body, kCopies, 2);
   one.reset(0);
@@ -94,6 +110,7 @@ void BM_vector_env_speedup(benchmark::State& state) {
 
 BENCHMARK(BM_single_step)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_vector_env)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_vector_env_cheap_body)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 BENCHMARK(BM_vector_env_speedup)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 #include "bench_main.hpp"
