@@ -5,7 +5,9 @@
 // The target (issue 4, item 7) is a ratio: 2 threads reach at least 1.8x one thread.
 // BM_vector_env_speedup measures that ratio directly: each iteration alternates a burst of steps on
 // a 1-thread and a 2-thread VectorEnv, so both see the same machine load, and reports
-// `speedup` = time(1 thread) / time(2 threads). BM_vector_env/<threads> give the plain rates.
+// `speedup` = time(1 thread) / time(2 threads), and `ideal_speedup`, the same work split over two
+// plain threads that synchronise only once per burst: what the machine allows at that moment (on
+// a shared machine it can be far below 2). BM_vector_env/<threads> give the plain rates.
 // BM_single_step gives the cost of one environment step (what the frame skip buys), and
 // BM_vector_env_cheap_body/<threads> the default body, whose steps are too cheap to split: there
 // the pool's dispatch cost shows.
@@ -13,6 +15,9 @@
 
 #include <chrono>
 #include <random>
+#include <span>
+#include <thread>
+#include <vector>
 
 #include "odm/env/clip_action.hpp"
 #include "odm/env/planar_reacher.hpp"
@@ -82,13 +87,29 @@ void BM_vector_env_cheap_body(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * kCopies);
 }
 
+// Steps `envs` for `steps` steps with no synchronisation at all (the ideal split of the work).
+void free_run(std::vector<Body>& envs, const RowMatrix<double>& a, int steps) {
+  const std::size_t na = std::size_t(a.cols());
+  for (int t = 0; t < steps; ++t)
+    for (std::size_t i = 0; i < envs.size(); ++i) {
+      const Step& s = envs[i].step(std::span<const double>(a.data() + i * na, na));
+      if (s.done()) envs[i].reset(std::uint64_t(t));
+    }
+}
+
 void BM_vector_env_speedup(benchmark::State& state) {
   VectorEnv<Body> one(make_body, kCopies, 1), two(make_body, kCopies, 2);
   one.reset(0);
   two.reset(0);
   const RowMatrix<double> a = random_actions(kCopies, one.morphology().flat_action_size());
+  // The peer that shows what the machine allows: the same copies split over two plain threads
+  // that never synchronise until the end of the burst.
+  std::vector<Body> half0, half1;
+  for (Index i = 0; i < kCopies; ++i) (i < kCopies / 2 ? half0 : half1).push_back(make_body(i));
+  for (Body& b : half0) b.reset(0);
+  for (Body& b : half1) b.reset(0);
   using Clock = std::chrono::steady_clock;
-  Clock::duration t1{}, t2{};
+  Clock::duration t1{}, t2{}, ideal{};
   constexpr int kBurst = 20;
   for (auto _ : state) {
     const auto start = Clock::now();
@@ -96,10 +117,15 @@ void BM_vector_env_speedup(benchmark::State& state) {
     const auto middle = Clock::now();
     for (int i = 0; i < kBurst; ++i) two.step(a);
     const auto end = Clock::now();
+    std::thread other([&] { free_run(half1, a, kBurst); });
+    free_run(half0, a, kBurst);
+    other.join();
+    ideal += Clock::now() - end;
     t1 += middle - start;
     t2 += end - middle;
   }
   state.counters["speedup"] = double(t1.count()) / double(t2.count());
+  state.counters["ideal_speedup"] = double(t1.count()) / double(ideal.count());
   state.counters["steps/s 1 thread"] =
       double(state.iterations()) * kBurst * kCopies / std::chrono::duration<double>(t1).count();
   state.counters["steps/s 2 threads"] =
