@@ -19,6 +19,11 @@
 namespace odm::env {
 namespace {
 
+// Every wrapper is itself an Environment, so they stack in any order.
+static_assert(Environment<TimeLimit<PlanarReacher>>);
+static_assert(Environment<ClipAction<TimeLimit<PlanarReacher>>>);
+static_assert(Environment<RecordEpisodeStatistics<ClipAction<TimeLimit<PlanarReacher>>>>);
+
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
