@@ -1,5 +1,7 @@
 // VectorEnv: determinism across thread counts, the autoreset rule, errors carried out of the
 // workers with the copy index, and a steady-state step that allocates nothing.
+#include "env_allocation_counter.hpp"  // first: replaces the allocators
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -18,20 +20,6 @@
 #include "odm/env/time_limit.hpp"
 #include "odm/env/vector_env.hpp"
 
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-// Counts every operator new in the process while a test window is open (all threads).
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace odm::env {
 namespace {
@@ -221,6 +209,7 @@ std::string error_of(F&& f) {
 TEST(VectorEnv, BadActionsAreRefusedWithTheCopyIndex) {
   VectorEnv<Reacher> v([](Index) { return make_reacher(2, 50); }, 5, 2);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(5, 2)), UsageError);  // before reset
+  EXPECT_THROW((void)v.observation(0), UsageError);
   v.reset(0);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(4, 2)), ShapeError);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(5, 3)), ShapeError);
@@ -270,6 +259,30 @@ TEST(VectorEnv, ForeignExceptionsCarryTheCopyIndex) {
   EXPECT_NE(msg.find("VectorEnv copy 2 of 4: simulator blew up"), std::string::npos) << msg;
 }
 
+// An environment whose observations do not have its morphology's sizes.
+struct Misshapen {
+  PlanarReacher body;
+  Observation wrong;
+  const Morphology& morphology() const { return body.morphology(); }
+  const Observation& reset(std::uint64_t) {
+    wrong.joints.setZero(2, 3);
+    wrong.extero.setZero(5);
+    wrong.flat.setZero(7);  // should be 11
+    return wrong;
+  }
+  const Step& step(std::span<const double> a) { return body.step(a); }
+};
+
+TEST(VectorEnv, MisshapenObservationsAreRefusedNotCopied) {
+  VectorEnv<Misshapen> v([](Index) { return Misshapen{}; }, 2, 2);
+  const std::string msg = error_of([&] { v.reset(0); });
+  EXPECT_NE(msg.find("VectorEnv copy 0 of 2: odm::env: observation of body 'planar_reacher2' has "
+                     "grid 2x3, extero 5, flat 7; its morphology says 2x3, 5, 11"),
+            std::string::npos)
+      << msg;
+  EXPECT_THROW(v.step(RowMatrix<double>::Zero(2, 2)), UsageError);
+}
+
 TEST(VectorEnv, RefusesMixedBodiesAndBadSizes) {
   auto mixed = [] {
     VectorEnv<Reacher> v([](Index i) { return make_reacher(i == 0 ? 2 : 3, 50); }, 2, 1);
@@ -287,17 +300,22 @@ TEST(VectorEnv, SteadyStateStepAllocatesNothing) {
   v.reset(9);
   const RowMatrix<double> a = actions_at(0, 6, 4) * 3.0;  // also exercises clipping
   for (int t = 0; t < 12; ++t) v.step(a);  // warm-up, including autoresets
-  g_allocations = 0;
-  g_counting = true;
-  for (int t = 0; t < 40; ++t) v.step(a);  // 8 episode ends per copy
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
-  // The counter sees allocations at all (otherwise the check above could not fail).
-  g_counting = true;
-  std::vector<double>* p = new std::vector<double>(3);
-  g_counting = false;
-  delete p;
-  EXPECT_GE(g_allocations.load(), 1);
+  long steady = 0, seen = 0;
+  {
+    test::AllocationWindow window;
+    for (int t = 0; t < 40; ++t) v.step(a);  // 8 episode ends per copy
+    steady = window.count();
+  }
+  {
+    test::AllocationWindow window;  // the counter sees allocations at all, Eigen's included
+    std::vector<double>* p = new std::vector<double>(3);
+    delete p;
+    Eigen::VectorXd x(100);
+    x.setZero();
+    seen = window.count();
+  }
+  EXPECT_EQ(steady, 0);
+  EXPECT_GE(seen, ODM_TEST_COUNTS_MALLOC ? 3 : 2);
 }
 
 }  // namespace

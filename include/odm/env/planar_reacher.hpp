@@ -4,7 +4,9 @@
 // model) can be tested and trained without MuJoCo, on a body with a real per-joint morphology.
 // It follows Gymnasium's Reacher (reward -|fingertip - target| - c |a|^2, no termination, frame
 // skip 2 x 0.01 s; the time limit is TimeLimit's job), generalised to N = 2..8 links, with N = 2
-// giving the paper's reacher layout (K 2, n 3, m 1, x 5, n_s 11, n_a 2).
+// giving the paper's reacher layout (K 2, n 3, m 1, x 5, n_s 11, n_a 2). One difference: the
+// distance is measured after the step (Gymnasium measures it before), so a reward describes the
+// state the action led to.
 //
 // Per joint k (n = 3): cos q_k, sin q_k, qvel_k (q_k relative to the previous link).
 // Exteroception (x = 5): target x, y, then fingertip - target x, y, z (z is 0: the arm is planar).
@@ -38,9 +40,10 @@ struct PlanarReacherConfig {
   double target_radius = 0.2;   // targets are uniform in this disc around the base
   double timestep = 0.01;       // seconds per substep
   int frame_skip = 2;           // substeps per step
-  double inertia = 1.0;         // per joint
+  double inertia = 0.1;         // per joint: a time constant inertia / damping of 5 steps
   double gear = 20.0;           // torque at |u| = 1
-  double damping = 4.0;         // so |qvel| settles at gear / damping = 5 rad/s under full torque
+  double damping = 1.0;         // |qvel| settles at gear / damping |u| = 20 |u| rad/s, so small
+                                // actions reach the target in a few steps, as in Gymnasium's
   double joint_limit = 3.0;     // |q_k| for k >= 1 (Gymnasium: joint1 +-3 rad)
   double wrist_stiffness = 10;  // spring of the passive wrist
   double control_cost = 1.0;    // c in the reward
@@ -50,7 +53,8 @@ struct PlanarReacherConfig {
 
 class PlanarReacher {
  public:
-  explicit PlanarReacher(PlanarReacherConfig config = {}) : cfg_(config) {
+  PlanarReacher() : PlanarReacher(PlanarReacherConfig{}) {}
+  explicit PlanarReacher(PlanarReacherConfig config) : cfg_(config) {
     const std::string who = "odm::env::PlanarReacher: ";
     if (cfg_.links < 2 || cfg_.links > 8)
       throw ValueError(who + "links must be in 2..8, got " + std::to_string(cfg_.links));
@@ -134,7 +138,8 @@ class PlanarReacher {
   }
 
   // Sets the state by hand (for tests and demonstrations) and returns its observation; the next
-  // step() continues from it. NaN is refused; a huge value is allowed (it can diverge).
+  // step() continues from it. NaN is refused; an infinite q or qvel is allowed, so that a test
+  // can make the next step diverge (reported as diverged and terminated).
   const Observation& set_state(std::span<const double> q, std::span<const double> qvel,
                                double target_x, double target_y) {
     const std::string who = "odm::env::PlanarReacher::set_state: ";
