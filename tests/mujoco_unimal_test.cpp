@@ -153,7 +153,7 @@ TEST(Unimal, RewardIsTorsoVelocityAndFallEndsTheEpisode) {
   env.data()->qpos[2] = 0.24;
   mj_kinematics(env.model(), env.data());
   EXPECT_TRUE(env.task().terminated(env.model(), env.data()));
-  // And left alone, the limb-less side falls over: the episode ends, not truncated, before 1000.
+  // With zero actions the one-legged test body tips over: terminated (not truncated) within 1000.
   env.reset(1);
   bool ended = false;
   for (int t = 0; t < 1000 && !ended; ++t) {
