@@ -92,3 +92,56 @@ target_link_libraries(transformer_golden_dump PRIVATE odm::odm odm_warnings)
 add_test(NAME torch.transformer_golden
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_transformer_golden.sh $<TARGET_FILE:transformer_golden_dump>)
 set_tests_properties(torch.transformer_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# The environment library (odm::env): contract, pure C++ body, wrappers, vector environment.
+find_package(Threads REQUIRED)
+foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test)
+  odm_test(${name})
+  target_link_libraries(${name} PRIVATE Threads::Threads)
+endforeach()
+
+# A type that misses part of the Environment concept is told which part.
+set(ODM_ENV_COMPILE_FAIL_CASES
+  "1|odm::env::Environment: needs `const Step& step\\(std::span<const double> action\\)`"
+  "2|odm::env::Environment: needs `const Morphology& morphology\\(\\) const`"
+  "3|odm::env::Environment: needs `const Step& step\\(std::span<const double> action\\)`"
+  "4|e\\.step\\(action\\)[^ ]* is invalid")
+foreach(entry IN LISTS ODM_ENV_COMPILE_FAIL_CASES)
+  string(REPLACE "|" ";" parts "${entry}")
+  list(GET parts 0 case)
+  list(GET parts 1 message)
+  add_test(NAME compile_fail.environment_case${case}
+    COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=${case}
+      -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
+      ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/environment_concept.cpp)
+  set_tests_properties(compile_fail.environment_case${case} PROPERTIES
+    PASS_REGULAR_EXPRESSION "${message}")
+endforeach()
+add_test(NAME compile_fail.environment_control
+  COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=0
+    -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/environment_concept.cpp)
+
+# The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
+if(TARGET odm_mujoco)
+  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
+      odm_test(${name})
+      target_link_libraries(${name} PRIVATE odm_mujoco Threads::Threads)
+      target_compile_definitions(${name} PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
+    endif()
+  endforeach()
+  # The smoke example: prints the hopper's per-joint table and steps it.
+  add_test(NAME example.env_info_hopper COMMAND env_info --body hopper --steps 500)
+  set_tests_properties(example.env_info_hopper PROPERTIES
+    PASS_REGULAR_EXPRESSION "body hopper: K=3 joints, n=2 obs and m=1 actions per joint, x=5 extero, n_s=11, n_a=3.*random actions: 500 steps")
+  set(ODM_SMOKE_UNIMAL "${ODM_DATA_DIR}/unimal-100/xml/floor-1409-0-12-01-12-30-07.xml")
+  if(EXISTS "${ODM_SMOKE_UNIMAL}")
+    add_test(NAME example.env_info_unimal COMMAND env_info --unimal ${ODM_SMOKE_UNIMAL} --steps 300)
+    set_tests_properties(example.env_info_unimal PROPERTIES
+      PASS_REGULAR_EXPRESSION "K=12 joints, n=52 obs and m=2 actions per joint, x=0 extero, n_s=391, n_a=11")
+  endif()
+  add_test(NAME example.env_info_rejects_unknown_body COMMAND env_info --body hoper)
+  set_tests_properties(example.env_info_rejects_unknown_body PROPERTIES
+    PASS_REGULAR_EXPRESSION "unknown task 'hoper'")
+endif()

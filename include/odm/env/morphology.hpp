@@ -6,6 +6,7 @@
 // (the vector a Gymnasium user of that body gets) lives in the grids.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -62,10 +63,22 @@ struct Morphology {
     for (Index k = 0; k < joints; ++k)
       if (parent[k] < -1 || parent[k] >= joints || parent[k] == k)
         fail("joint " + std::to_string(k) + " has parent " + std::to_string(parent[k]));
-    for (const auto& [j, s] : flat_action)
+    // The parents must form a forest: following them from any joint reaches a root.
+    for (Index k = 0; k < joints; ++k) {
+      Index j = k;
+      for (Index hops = 0; j != -1 && hops <= joints; ++hops) j = parent[std::size_t(j)];
+      if (j != -1) fail("the parents of joint " + std::to_string(k) + " form a cycle");
+    }
+    RowMatrix<bool> seen = RowMatrix<bool>::Constant(joints, act_per_joint, false);
+    for (const auto& [j, s] : flat_action) {
       if (j < 0 || j >= joints || s < 0 || s >= act_per_joint || !act_mask(j, s))
         fail("flat action entry (" + std::to_string(j) + ", " + std::to_string(s) +
              ") is not an unmasked action cell");
+      if (seen(j, s))
+        fail("flat action entry (" + std::to_string(j) + ", " + std::to_string(s) +
+             ") appears twice");
+      seen(j, s) = true;
+    }
     if (Index(flat_action.size()) != act_mask.count())
       fail("flat action layout has " + std::to_string(flat_action.size()) +
            " entries but act_mask has " + std::to_string(act_mask.count()) + " present cells");
@@ -83,6 +96,25 @@ struct Morphology {
         fail("action bound " + std::to_string(i) + " has low > high or NaN");
   }
 };
+
+// True when two morphologies describe the same body layout: sizes, masks, tree, names, flat
+// layouts and bounds (the body name may differ). Vector environments require it of their copies.
+inline bool same_morphology(const Morphology& a, const Morphology& b) {
+  auto same_entry = [](const FlatObsEntry& p, const FlatObsEntry& q) {
+    return p.source == q.source && p.joint == q.joint && p.feature == q.feature;
+  };
+  return a.joints == b.joints && a.obs_per_joint == b.obs_per_joint &&
+         a.act_per_joint == b.act_per_joint && a.extero == b.extero &&
+         a.obs_mask.rows() == b.obs_mask.rows() && a.obs_mask.cols() == b.obs_mask.cols() &&
+         a.act_mask.rows() == b.act_mask.rows() && a.act_mask.cols() == b.act_mask.cols() &&
+         a.obs_mask == b.obs_mask && a.act_mask == b.act_mask && a.parent == b.parent &&
+         a.joint_names == b.joint_names && a.flat_action == b.flat_action &&
+         a.flat_obs.size() == b.flat_obs.size() &&
+         std::equal(a.flat_obs.begin(), a.flat_obs.end(), b.flat_obs.begin(), same_entry) &&
+         a.action_low.size() == b.action_low.size() &&
+         a.action_high.size() == b.action_high.size() && a.action_low == b.action_low &&
+         a.action_high == b.action_high;
+}
 
 // One observation, in both forms: the per-joint grid (masked cells are 0) with exteroception, and
 // the flat vector in the body's Gymnasium order.
