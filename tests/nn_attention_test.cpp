@@ -162,6 +162,31 @@ TEST(AttentionOp, BadShapesAreNamed) {
                 .find("batch x k_len"), std::string::npos);
 }
 
+// With kernel threads, sequences are split across threads (and the products inside them run
+// serially on each): output and gradients must equal the one-thread ones bit for bit.
+TEST(AttentionOp, ThreadedSequencesEqualOneThread) {
+  const Index batch = 64, t = 20, width = 128;
+  const BoolRows keep = BoolRows::Constant(batch, t, true);
+  auto run = [&](int threads) {
+    kernels::set_num_threads(threads);
+    Graph<double> g;
+    auto q = g.input(batch * t, width, ad::GradMode::accumulate);
+    auto k = g.input(batch * t, width, ad::GradMode::accumulate);
+    auto m = g.mask(batch, t);
+    m.assign(keep);
+    auto y = g.let(ad::attention(q, k, k, ad::AttentionShape{batch, 2, true}, m));
+    q.assign(test::random_matrix(batch * t, width, 40));
+    k.assign(test::random_matrix(batch * t, width, 41));
+    q.grad().setZero(), k.grad().setZero();
+    g.forward();
+    g.backward(y, test::random_matrix(batch * t, width, 42));
+    return std::vector<MatrixXd>{y.value(), q.grad(), k.grad()};
+  };
+  const auto one = run(1), two = run(2);
+  kernels::set_num_threads(1);
+  for (std::size_t i = 0; i < one.size(); ++i) EXPECT_TRUE(one[i] == two[i]) << i;
+}
+
 TEST(MultiHeadAttentionLayer, GradientsSelfAndCross) {
   std::mt19937_64 rng(14);
   MultiHeadAttention<double, 2> mha(4);

@@ -63,11 +63,17 @@ class ThreadPool {
   template <class F>
   void run(int tasks, F&& f) {
     if (tasks <= 0) return;
-    std::unique_lock<std::mutex> lock(busy_, std::try_to_lock);
-    if (workers_.empty() || tasks == 1 || !lock.owns_lock()) {
+    // Nested use (a kernel inside a task) runs serially; std::mutex may not be re-locked.
+    if (workers_.empty() || tasks == 1 || in_task()) {
       for (int i = 0; i < tasks; ++i) f(i);
       return;
     }
+    std::unique_lock<std::mutex> lock(busy_, std::try_to_lock);
+    if (!lock.owns_lock()) {
+      for (int i = 0; i < tasks; ++i) f(i);
+      return;
+    }
+    const TaskScope scope;
     using Fn = std::remove_reference_t<F>;
     // Published to each worker by the release store of its `go`, and not touched again until
     // every worker has acknowledged with `done`.
@@ -89,6 +95,15 @@ class ThreadPool {
   }
 
  private:
+  static bool& in_task() {
+    thread_local bool flag = false;
+    return flag;
+  }
+  struct TaskScope {
+    TaskScope() { in_task() = true; }
+    ~TaskScope() { in_task() = false; }
+  };
+
   struct Worker {
     std::atomic<std::uint64_t> go{0}, done{0};
     std::thread thread;
@@ -105,6 +120,7 @@ class ThreadPool {
   }
 
   void worker_loop(Worker& w, int index) {
+    in_task() = true;  // a worker only ever runs tasks
     std::uint64_t seen = 0;
     while (true) {
       std::uint64_t now = w.go.load(std::memory_order_acquire);

@@ -88,7 +88,7 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
     const Scalar* K = k_.slot()->value;
     const Scalar* V = v_.slot()->value;
     Scalar* O = this->slot_->value;
-    for (Index b = 0; b < shape_.batch; ++b)
+    for_sequences([&](Index b) {
       for (Index h = 0; h < shape_.heads; ++h) {
         Scalar* P = probs(b, h);
         kernels::gemm<Scalar>(tq_, tk_, d, Q + b * tq_ * D + h * d, D, kernels::Trans::no,
@@ -97,6 +97,7 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
         kernels::gemm<Scalar>(tq_, d, tk_, P, tk_, kernels::Trans::no, V + b * tk_ * D + h * d, D,
                               kernels::Trans::no, O + b * tq_ * D + h * d, D, false);
       }
+    });
   }
 
   void propagate() {
@@ -108,7 +109,7 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
     const Scalar* V = v_.slot()->value;
     const bool need_scores = q_.requires_grad() || k_.requires_grad();
     if (need_scores) {  // dS for every (b, h), before any operand adjoint is written (aliasing)
-      for (Index b = 0; b < shape_.batch; ++b)
+      for_sequences([&](Index b) {
         for (Index h = 0; h < shape_.heads; ++h) {
           const Scalar* P = probs(b, h);
           Scalar* dS = ds_ + (P - p_);
@@ -121,35 +122,39 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
             ds = p * (ds - dot) * scale;
           }
         }
+      });
     }
     // Each operand's adjoint is written block by block; the blocks tile it exactly once, so one
     // begin_write decides for all of them whether to assign or add.
     if (q_.requires_grad()) {
       Slot<Scalar>& s = *q_.slot();
       const bool add = begin_write(s);
-      for (Index b = 0; b < shape_.batch; ++b)
+      for_sequences([&](Index b) {
         for (Index h = 0; h < shape_.heads; ++h)
           kernels::gemm<Scalar>(tq_, d, tk_, scores_grad(b, h), tk_, kernels::Trans::no,
                                 K + b * tk_ * D + h * d, D, kernels::Trans::no,
                                 s.grad + b * tq_ * D + h * d, D, add);
+      });
     }
     if (k_.requires_grad()) {
       Slot<Scalar>& s = *k_.slot();
       const bool add = begin_write(s);
-      for (Index b = 0; b < shape_.batch; ++b)
+      for_sequences([&](Index b) {
         for (Index h = 0; h < shape_.heads; ++h)
           kernels::gemm<Scalar>(tk_, d, tq_, scores_grad(b, h), tk_, kernels::Trans::yes,
                                 Q + b * tq_ * D + h * d, D, kernels::Trans::no,
                                 s.grad + b * tk_ * D + h * d, D, add);
+      });
     }
     if (v_.requires_grad()) {
       Slot<Scalar>& s = *v_.slot();
       const bool add = begin_write(s);
-      for (Index b = 0; b < shape_.batch; ++b)
+      for_sequences([&](Index b) {
         for (Index h = 0; h < shape_.heads; ++h)
           kernels::gemm<Scalar>(tk_, d, tq_, probs(b, h), tk_, kernels::Trans::yes,
                                 G + b * tq_ * D + h * d, D, kernels::Trans::no,
                                 s.grad + b * tk_ * D + h * d, D, add);
+      });
     }
     // Children propagate after all three adjoints are complete (q, k, v may share a producer).
     if (q_.requires_grad()) q_.propagate();
@@ -158,6 +163,22 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
   }
 
  private:
+  // Runs fn(b) for every sequence; sequences touch disjoint rows and scratch, so with kernel
+  // threads (0031) and enough work they are split into one contiguous range per thread.
+  template <class F>
+  void for_sequences(F&& fn) const {
+    kernels::ThreadPool& pool = kernels::ThreadPool::global();
+    const double flops = 4.0 * double(shape_.batch) * double(tq_) * double(tk_) * double(cols());
+    const int parts = int(std::min<Index>(pool.threads(), shape_.batch));
+    if (parts <= 1 || flops < kernels::kParallelFlops) {
+      for (Index b = 0; b < shape_.batch; ++b) fn(b);
+      return;
+    }
+    pool.run(parts, [&](int p) {
+      for (Index b = shape_.batch * p / parts; b < shape_.batch * (p + 1) / parts; ++b) fn(b);
+    });
+  }
+
   Scalar* probs(Index b, Index h) const { return p_ + (b * shape_.heads + h) * tq_ * tk_; }
   const Scalar* scores_grad(Index b, Index h) const {
     return ds_ + (b * shape_.heads + h) * tq_ * tk_;
