@@ -6,6 +6,8 @@
 // is how a training loop runs. Names are "<case>/<rows>".
 #include <benchmark/benchmark.h>
 
+#include "bench_support.hpp"
+
 #include <random>
 
 #include "odm/ad.hpp"
@@ -15,16 +17,10 @@
 namespace {
 
 using namespace odm::ad;
-using Mat = Eigen::Matrix<float, Dynamic, Dynamic, Eigen::RowMajor>;
+using odm::bench::Mat;
 constexpr Index kWidth = 128;
 
-Mat random(Index r, Index c, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<float> n;
-  Mat m(r, c);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
-  return m;
-}
+using odm::bench::random;
 
 // Runs forward+backward with an upstream seed until Google Benchmark is satisfied.
 void run(benchmark::State& state, Graph<float>& g, const Var<float>& out) {

@@ -7,6 +7,8 @@
 // what a training step costs before the optimizer. Names are "transformer_block/<batch>".
 #include <benchmark/benchmark.h>
 
+#include "bench_support.hpp"
+
 #include <random>
 
 #include "odm/nn/transformer.hpp"
@@ -14,16 +16,10 @@
 namespace {
 
 using namespace odm::ad;
-using Mat = Eigen::Matrix<float, Dynamic, Dynamic, Eigen::RowMajor>;
+using odm::bench::Mat;
 constexpr Index kWidth = 128, kTokens = 20, kFfn = 512;
 
-Mat random(Index r, Index c, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<float> n;
-  Mat m(r, c);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
-  return m;
-}
+using odm::bench::random;
 
 // FLOPs of one forward + backward (backward = 2x forward for every product).
 double block_flops(Index batch) {

@@ -24,6 +24,8 @@ import time
 import torch
 import torch.nn.functional as F
 
+from doc_section import replace_section
+
 WIDTH = 128
 
 
@@ -143,13 +145,7 @@ def main():
         table += "\nBelow target: " + ", ".join(short) + "\n"
     print(table)
     if args.update_doc:
-        doc = open(args.update_doc).read()
-        begin, end = "<!-- results:begin -->", "<!-- results:end -->"
-        if begin not in doc or end not in doc:
-            sys.exit(f"{args.update_doc} lacks the {begin} / {end} markers")
-        head, rest = doc.split(begin, 1)
-        _, tail = rest.split(end, 1)
-        open(args.update_doc, "w").write(head + begin + "\n" + table + end + tail)
+        replace_section(args.update_doc, "results", table)
 
 
 if __name__ == "__main__":

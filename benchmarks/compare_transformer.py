@@ -18,6 +18,8 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from doc_section import replace_section  # noqa: E402
 WIDTH, HEADS, FFN, TOKENS = 128, 2, 512, 20
 PEAK_PER_CORE = 233e9  # FP32 AVX-512 FMA peak of one core of this machine (FACTS.md)
 
@@ -118,13 +120,7 @@ def main():
         table += "\nBelow target: " + ", ".join(short) + "\n"
     print(table)
     if args.update_doc:
-        doc = open(args.update_doc).read()
-        begin, end = "<!-- transformer:begin -->", "<!-- transformer:end -->"
-        if begin not in doc or end not in doc:
-            sys.exit(f"{args.update_doc} lacks the {begin} / {end} markers")
-        head, rest = doc.split(begin, 1)
-        _, tail = rest.split(end, 1)
-        open(args.update_doc, "w").write(head + begin + "\n" + table + end + tail)
+        replace_section(args.update_doc, "transformer", table)
 
 
 if __name__ == "__main__":
