@@ -71,3 +71,6 @@ if(TARGET fit_function)
   set_tests_properties(example.fit_function_rejects_bad_flags PROPERTIES
     PASS_REGULAR_EXPRESSION "--steps: 'lots' is not an integer")
 endif()
+
+# Reinforcement learning (odm::rl): GAE and rollouts, policies, the PPO loss and trainer.
+odm_test(rl_gae_test)
