@@ -1,0 +1,99 @@
+// GaussianActor: acts with any ActorCritic for a fixed batch of B observations (the N copies of
+// a vector env), through one graph built once: one forward for the whole batch, then
+//   stochastic:     a = mean + exp(log_std) * eps,  eps ~ N(0, 1) drawn from the caller's RNG
+//   deterministic:  a = mean
+// It also reports what a rollout stores: the mean, the log-std, V(s) and log pi(a | s).
+// Nothing allocates after construction.
+#pragma once
+
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <span>
+#include <vector>
+
+#include "odm/ad/graph.hpp"
+#include "odm/rl/policy.hpp"
+
+namespace odm::rl {
+
+template <ActorCritic P>
+class GaussianActor {
+ public:
+  using S = typename P::Scalar;
+
+  GaussianActor(P& policy, Index batch)
+      : policy_(policy), net_(policy.build(graph_, batch)), observations_(batch, obs_size()),
+        actions_(batch, action_size()), log_probs_(batch) {
+    const PolicyHeads<S>& h = net_.heads;
+    if (h.mean.rows() != batch || h.mean.cols() != action_size() || h.value.rows() != batch ||
+        h.value.cols() != 1 || h.log_std.cols() != action_size() ||
+        (h.log_std.rows() != 1 && h.log_std.rows() != batch))
+      throw ShapeError("odm::rl::GaussianActor: the policy's heads do not fit a batch of " +
+                       std::to_string(batch) + " for body '" + policy.morphology().name + "'");
+  }
+
+  Index batch() const { return observations_.rows(); }
+  Index obs_size() const { return policy_.morphology().flat_obs_size(); }
+  Index action_size() const { return policy_.morphology().flat_action_size(); }
+
+  // Runs the network on B observations (policy scalar); the heads are then readable.
+  void forward(const Eigen::Ref<const RowMatrix<S>>& observations) {
+    if (observations.rows() != batch() || observations.cols() != obs_size())
+      throw ShapeError("odm::rl::GaussianActor: observations are " +
+                       shape_string(observations.rows(), observations.cols()) + ", expected " +
+                       shape_string(batch(), obs_size()));
+    policy_.set_observations(net_, ObservationBatch<S>{policy_.morphology(), observations});
+    graph_.forward();
+  }
+
+  // Fills actions (B x n_a) from the last forward and log pi(a | s) of each row.
+  void sample(std::mt19937_64& rng, bool deterministic, Eigen::Ref<RowMatrix<S>> actions,
+              std::span<double> log_probs) {
+    const auto mean = net_.heads.mean.value();
+    const auto ls = net_.heads.log_std.value();
+    const double half_log_2pi = 0.5 * std::log(2 * std::numbers::pi);
+    normal_.reset();  // no cached draw: the actions are a function of the rng's state alone
+    for (Index i = 0; i < batch(); ++i) {
+      const Index li = ls.rows() == 1 ? 0 : i;
+      double lp = 0;
+      for (Index j = 0; j < action_size(); ++j) {
+        const double s = double(ls(li, j));
+        const S a = deterministic ? mean(i, j) : S(double(mean(i, j)) + std::exp(s) * normal_(rng));
+        actions(i, j) = a;
+        const double z = (double(a) - double(mean(i, j))) * std::exp(-s);
+        lp += -0.5 * z * z - s - half_log_2pi;
+      }
+      log_probs[std::size_t(i)] = lp;
+    }
+  }
+
+  // Agent interface: observations from the environment (double), actions back as double.
+  void act(const RowMatrix<double>& observations, std::mt19937_64& rng, bool deterministic,
+           RowMatrix<double>& actions) {
+    if (observations.rows() != batch() || observations.cols() != obs_size())
+      throw ShapeError("odm::rl::GaussianActor::act: observations are " +
+                       shape_string(observations.rows(), observations.cols()) + ", expected " +
+                       shape_string(batch(), obs_size()));
+    observations_ = observations.template cast<S>();
+    forward(observations_);
+    sample(rng, deterministic, actions_, log_probs_);
+    actions = actions_.template cast<double>();
+  }
+
+  // The heads of the last forward.
+  auto mean() const { return net_.heads.mean.value(); }
+  auto log_std() const { return net_.heads.log_std.value(); }  // 1 or B rows
+  auto value() const { return net_.heads.value.value(); }      // B x 1
+  std::span<const double> log_probs() const { return {log_probs_.data(), log_probs_.size()}; }
+
+ private:
+  P& policy_;
+  ad::Graph<S> graph_;
+  typename P::Network net_;
+  RowMatrix<S> observations_, actions_;
+  std::vector<double> log_probs_;
+  std::normal_distribution<double> normal_{0.0, 1.0};
+};
+
+}  // namespace odm::rl

@@ -1,0 +1,78 @@
+// What PPO needs from a policy, and nothing about what the policy is (an MLP, ODM's transformer).
+//
+// An ActorCritic adds its network to an ad::Graph for a fixed batch of B observations and says
+// where the graph's outputs are (PolicyHeads): the Gaussian action mean (B x n_a), its log-std
+// (1 x n_a when state-independent, or B x n_a) and the state value (B x 1). Before each forward
+// the caller hands it the observations as an ObservationBatch: the flat rows plus the body's
+// Morphology, which says which (joint, feature) cell or exteroceptive entry each flat column
+// is, so a per-joint policy (ODM) builds its tokens from the same batch an MLP reads directly.
+//
+//   struct Network { PolicyHeads<S> heads; ... };     // whatever else the policy keeps
+//   Network build(ad::Graph<S>& g, Index rows);       // adds statements; call once per graph
+//   void set_observations(Network&, const ObservationBatch<S>&);   // before each forward
+//   std::vector<nn::NamedParam<S>> parameters();      // what the optimizer updates
+//   const env::Morphology& morphology() const;
+//
+// Acting (sampling with an explicit RNG, or the mean in deterministic mode) is not the policy's
+// job: GaussianActor does it for any ActorCritic. Anything that acts is an Agent.
+#pragma once
+
+#include <concepts>
+#include <random>
+#include <vector>
+
+#include "odm/ad/var.hpp"
+#include "odm/env/morphology.hpp"
+#include "odm/nn/module.hpp"
+#include "odm/rl/gae.hpp"
+
+namespace odm::rl {
+
+// B observations, one flat row each, in the body's flat (Gymnasium) order.
+template <class S>
+struct ObservationBatch {
+  const env::Morphology& morphology;
+  Eigen::Ref<const RowMatrix<S>> flat;  // B x n_s
+  Index rows() const { return flat.rows(); }
+};
+
+// Where a policy's outputs live in the graph it was built into.
+template <class S>
+struct PolicyHeads {
+  ad::Var<S> mean;     // B x n_a
+  ad::Var<S> log_std;  // 1 x n_a (state-independent) or B x n_a
+  ad::Var<S> value;    // B x 1
+};
+
+template <class P>
+concept ActorCritic =
+    requires(P& policy, const P& const_policy, ad::Graph<typename P::Scalar>& graph, Index rows,
+             typename P::Network& network,
+             const ObservationBatch<typename P::Scalar>& observations) {
+      typename P::Scalar;
+      typename P::Network;
+      { policy.build(graph, rows) } -> std::same_as<typename P::Network>;
+      policy.set_observations(network, observations);
+      { network.heads } -> std::convertible_to<PolicyHeads<typename P::Scalar>>;
+      { policy.parameters() } -> std::same_as<std::vector<nn::NamedParam<typename P::Scalar>>>;
+      { const_policy.morphology() } -> std::same_as<const env::Morphology&>;
+    };
+
+// Anything that chooses actions for a batch of observations (B x n_s in, B x n_a out): a
+// GaussianActor over an ActorCritic, or the RandomPolicy baseline. Actions are returned as the
+// policy produced them; the caller clips them to the action bounds before stepping.
+template <class A>
+concept Agent = requires(A& agent, const RowMatrix<double>& observations, std::mt19937_64& rng,
+                         bool deterministic, RowMatrix<double>& actions) {
+  agent.act(observations, rng, deterministic, actions);
+};
+
+// Clips each action column to the body's bounds (in place). Rollouts store the unclipped
+// actions and step the environment with the clipped ones, as SB3 does.
+template <class D>
+void clip_to_bounds(const env::Morphology& m, Eigen::MatrixBase<D>& actions) {
+  for (Index j = 0; j < actions.cols(); ++j)
+    actions.col(j) = actions.col(j).cwiseMax(m.action_low[j]).cwiseMin(m.action_high[j]);
+}
+
+}  // namespace odm::rl
