@@ -75,3 +75,4 @@ endif()
 # Reinforcement learning (odm::rl): GAE and rollouts, policies, the PPO loss and trainer.
 odm_test(rl_gae_test)
 odm_test(rl_policy_test)
+odm_test(rl_ppo_loss_test)
