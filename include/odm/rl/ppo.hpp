@@ -1,0 +1,420 @@
+// Ppo: the PPO trainer over a vector environment and any ActorCritic.
+//
+// One iteration (iterate()):
+//   1. rollout: T steps of the N copies; each step is one batched policy forward for all N
+//      observations (GaussianActor), actions sampled with the trainer's RNG, stored unclipped,
+//      clipped to the action bounds for the environment;
+//   2. values of the observation after the last step and of every truncated episode's final
+//      observation (batched, after the rollout), then GAE;
+//   3. epochs x minibatches: gather a random minibatch, normalise its advantages, forward the
+//      PPO loss, backward, clip the gradient norm, AdamW step, with the learning rate annealed
+//      if asked; stop the epochs early when approx_kl exceeds 1.5 target_kl (SB3's rule).
+// A NaN or infinity in a parameter, an observation, a reward, an action, the loss or a gradient
+// raises odm::ValueError naming the iteration, where it was found and which parameter; the
+// parameters are then as they were before the failing optimizer step.
+// Everything is allocated in the constructor: a steady-state iteration allocates nothing.
+#pragma once
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <concepts>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <numeric>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "odm/optim/adam.hpp"
+#include "odm/optim/clip.hpp"
+#include "odm/rl/gaussian_actor.hpp"
+#include "odm/rl/ppo_config.hpp"
+#include "odm/rl/ppo_loss.hpp"
+#include "odm/rl/rollout_buffer.hpp"
+
+namespace odm::rl {
+
+// What PPO uses of a vector environment (env::VectorEnv and its normalising wrappers).
+template <class V>
+concept VectorEnvironment = requires(V& v, const V& cv, std::uint64_t seed, Index i,
+                                     const RowMatrix<double>& actions) {
+  { cv.size() } -> std::convertible_to<Index>;
+  { cv.morphology() } -> std::same_as<const env::Morphology&>;
+  v.reset(seed);
+  v.step(actions);
+  { cv.flat_observations() } -> std::convertible_to<const RowMatrix<double>&>;
+  { cv.rewards() } -> std::convertible_to<const Eigen::VectorXd&>;
+  { cv.terminated(i) } -> std::convertible_to<bool>;
+  { cv.truncated(i) } -> std::convertible_to<bool>;
+  { cv.final_observation(i).flat } -> std::convertible_to<const Eigen::VectorXd&>;
+  { cv.episode(i).episode_return } -> std::convertible_to<double>;
+  { cv.episode(i).length } -> std::convertible_to<Index>;
+};
+
+// One iteration's numbers, named as SB3 logs them (time/..., rollout/..., train/...).
+struct IterationStats {
+  long iteration = 0;             // 1-based
+  long total_timesteps = 0;       // time/total_timesteps
+  double fps = 0;                 // time/fps: steps per second since the first iteration
+  double time_elapsed = 0;        // time/time_elapsed, seconds
+  double ep_rew_mean = std::numeric_limits<double>::quiet_NaN();  // rollout/ep_rew_mean (last 100)
+  double ep_len_mean = std::numeric_limits<double>::quiet_NaN();  // rollout/ep_len_mean
+  long episodes = 0;              // episodes finished so far
+  double approx_kl = 0;           // train/approx_kl
+  double clip_fraction = 0;       // train/clip_fraction
+  double entropy_loss = 0;        // train/entropy_loss (minus the mean entropy)
+  double value_loss = 0;          // train/value_loss
+  double policy_gradient_loss = 0;  // train/policy_gradient_loss (minus the clipped surrogate)
+  double kl_penalty = 0;          // mean KL(old || new) when beta != 0
+  double loss = 0;                // train/loss, the last minibatch's
+  double explained_variance = 0;  // train/explained_variance
+  double learning_rate = 0;       // train/learning_rate
+  double std = 0;                 // train/std: mean of exp(log_std)
+  double clip_range = 0;          // train/clip_range
+  long n_updates = 0;             // train/n_updates: gradient steps so far
+  int epochs_run = 0;             // < epochs when approx-KL stopped the iteration early
+};
+
+template <VectorEnvironment Env, ActorCritic P>
+class Ppo {
+ public:
+  using S = typename P::Scalar;
+
+  Ppo(Env& env, P& policy, PpoConfig config, std::uint64_t seed)
+      : env_(env), policy_(policy), config_(std::move(config)), seed_(seed), rng_(seed),
+        actor_(policy, env.size()),
+        buffer_(config_.steps_per_env, env.size(), env.morphology().flat_obs_size(),
+                env.morphology().flat_action_size()),
+        params_(policy.parameters()),
+        optimizer_(params_, {.lr = config_.lr, .eps = config_.adam_eps,
+                             .weight_decay = config_.weight_decay}) {
+    config_.validate();
+    const env::Morphology& m = env.morphology();
+    if (m.flat_obs_size() != policy.morphology().flat_obs_size() ||
+        m.flat_action_size() != policy.morphology().flat_action_size())
+      throw ShapeError("odm::rl::Ppo: the policy is for body '" + policy.morphology().name +
+                       "' (" + std::to_string(policy.morphology().flat_obs_size()) + " obs, " +
+                       std::to_string(policy.morphology().flat_action_size()) +
+                       " actions), the environment is '" + m.name + "' (" +
+                       std::to_string(m.flat_obs_size()) + ", " +
+                       std::to_string(m.flat_action_size()) + ")");
+    const Index samples = buffer_.samples();
+    if (config_.minibatch > samples)
+      throw ValueError("odm::rl::Ppo: minibatch " + std::to_string(config_.minibatch) +
+                       " exceeds the rollout's " + std::to_string(samples) + " samples");
+    full_ = std::make_unique<Learner>(*this, config_.minibatch);
+    if (const Index rest = samples % config_.minibatch; rest > 0)
+      tail_ = std::make_unique<Learner>(*this, rest);
+    order_.resize(std::size_t(samples));
+    env_actions_.setZero(env.size(), m.flat_action_size());
+    scratch_observations_.setZero(env.size(), m.flat_obs_size());
+    recent_.resize(kRecentEpisodes);
+    residuals_.setZero(samples);
+  }
+  Ppo(const Ppo&) = delete;
+  Ppo& operator=(const Ppo&) = delete;
+
+  // Plans a run of total_timesteps (for learning-rate annealing) and runs iterations until it
+  // is reached or on_iteration(stats) returns false.
+  template <class F>
+  void learn(long total_timesteps, F&& on_iteration) {
+    plan(total_timesteps);
+    while (timesteps_ < total_timesteps)
+      if (!on_iteration(iterate())) break;
+  }
+  void plan(long total_timesteps) {
+    if (total_timesteps < 1) throw ValueError("odm::rl::Ppo::plan: total_timesteps must be >= 1");
+    const long per = long(buffer_.samples());
+    planned_iterations_ = (total_timesteps + per - 1) / per;
+  }
+
+  // One rollout and one update; resets the environment with the seed on the first call.
+  const IterationStats& iterate() {
+    using Clock = std::chrono::steady_clock;
+    if (!started_) {
+      env_.reset(seed_);
+      start_time_ = Clock::now();
+      started_ = true;
+    }
+    ++iteration_;
+    check_parameters("at the start of the iteration");
+    collect_rollout();
+    update();
+    stats_.iteration = iteration_;
+    stats_.total_timesteps = timesteps_;
+    stats_.time_elapsed = std::chrono::duration<double>(Clock::now() - start_time_).count();
+    stats_.fps = stats_.time_elapsed > 0 ? double(timesteps_ - timesteps_at_start_) /
+                                               stats_.time_elapsed
+                                         : 0.0;
+    return stats_;
+  }
+
+  long iteration() const { return iteration_; }
+  long timesteps() const { return timesteps_; }
+  const IterationStats& stats() const { return stats_; }
+  const PpoConfig& config() const { return config_; }
+  const RolloutBuffer<S>& buffer() const { return buffer_; }
+  optim::AdamW<S>& optimizer() { return optimizer_; }
+  std::mt19937_64& rng() { return rng_; }
+
+ private:
+  static constexpr std::size_t kRecentEpisodes = 100;  // SB3's ep_info_buffer
+
+  // One minibatch size's graph: the policy's network, the loss, and the gathered inputs.
+  struct Learner {
+    Learner(Ppo& ppo, Index rows)
+        : net(ppo.policy_.build(graph, rows)),
+          loss(build_ppo_loss<S>(graph, net.heads, ppo.config_.loss)),
+          observations(rows, ppo.env_.morphology().flat_obs_size()) {}
+    ad::Graph<S> graph;
+    typename P::Network net;
+    PpoLoss<S> loss;
+    RowMatrix<S> observations;
+  };
+
+  std::string where() const { return "odm::rl::Ppo: iteration " + std::to_string(iteration_); }
+
+  void check_parameters(const char* when) const {
+    for (const auto& p : params_)
+      if (!Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->value, p.size())
+               .allFinite())
+        throw ValueError(where() + " " + when + ": parameter '" + p.name +
+                         "' holds a NaN or infinity");
+  }
+
+  void collect_rollout() {
+    const Index N = env_.size(), T = buffer_.steps();
+    const env::Morphology& m = env_.morphology();
+    buffer_.clear();
+    for (Index t = 0; t < T; ++t) {
+      const RowMatrix<double>& obs = env_.flat_observations();
+      if (!obs.allFinite()) throw ValueError(where() + ", step " + std::to_string(t) +
+                                             ": an observation holds a NaN or infinity (copy " +
+                                             std::to_string(first_bad_row(obs)) + ")");
+      buffer_.observations_at(t) = obs.template cast<S>();
+      actor_.forward(buffer_.observations_at(t));
+      actor_.sample(rng_, false, buffer_.actions_at(t),
+                    std::span<double>(buffer_.log_probs.row(t).data(), std::size_t(N)));
+      buffer_.means_at(t) = actor_.mean();
+      const auto ls = actor_.log_std();
+      if (ls.rows() == 1)
+        buffer_.log_stds_at(t) = ls.replicate(N, 1);
+      else
+        buffer_.log_stds_at(t) = ls;
+      buffer_.values.row(t) = actor_.value().transpose().template cast<double>();
+      env_actions_ = buffer_.actions_at(t).template cast<double>();
+      if (!env_actions_.allFinite())
+        throw ValueError(where() + ", step " + std::to_string(t) +
+                         ": the policy's action is NaN or infinite (copy " +
+                         std::to_string(first_bad_row(env_actions_)) + ")");
+      clip_to_bounds(m, env_actions_);
+      env_.step(env_actions_);
+      const Eigen::VectorXd& r = env_.rewards();
+      for (Index i = 0; i < N; ++i) {
+        if (!std::isfinite(r[i]))
+          throw ValueError(where() + ", step " + std::to_string(t) + ": copy " +
+                           std::to_string(i) + " returned reward " + std::to_string(r[i]));
+        buffer_.rewards(t, i) = r[i];
+        const bool terminated = env_.terminated(i), truncated = env_.truncated(i);
+        if (terminated)  // both set: the task ended, nothing to bootstrap
+          buffer_.record_termination(t, i);
+        else if (truncated)
+          buffer_.record_truncation(t, i, env_.final_observation(i).flat.transpose());
+        if (terminated || truncated) remember_episode(env_.episode(i));
+      }
+    }
+    timesteps_ += long(T * N);
+    // Bootstrap values: the observation after the last step, then every truncation, N at a time.
+    buffer_.last_values = value_of(env_.flat_observations().template cast<S>());
+    for (Index begin = 0; begin < buffer_.truncations(); begin += N) {
+      const Index count = std::min(N, buffer_.truncations() - begin);
+      scratch_observations_.topRows(count) = buffer_.truncated_observations(begin, count);
+      actor_.forward(scratch_observations_);
+      const auto v = actor_.value();
+      for (Index k = 0; k < count; ++k) buffer_.set_final_value(begin + k, double(v(k, 0)));
+    }
+    if (!buffer_.final_values.allFinite() || !buffer_.last_values.allFinite() ||
+        !buffer_.values.allFinite())
+      throw ValueError(where() + ": the value head returned a NaN or infinity");
+    buffer_.compute_advantages(config_.gamma, config_.lambda);
+    stats_.episodes = episodes_;
+    if (recent_count_ > 0) {
+      double ret = 0, len = 0;
+      for (std::size_t k = 0; k < recent_count_; ++k)
+        ret += recent_[k].episode_return, len += double(recent_[k].length);
+      stats_.ep_rew_mean = ret / double(recent_count_);
+      stats_.ep_len_mean = len / double(recent_count_);
+    }
+  }
+
+  template <class X>
+  const Eigen::VectorXd& value_of(const X& observations) {
+    scratch_observations_ = observations;
+    actor_.forward(scratch_observations_);
+    scratch_values_ = actor_.value().template cast<double>();
+    return scratch_values_;
+  }
+
+  static Index first_bad_row(const RowMatrix<double>& m) {
+    for (Index i = 0; i < m.rows(); ++i)
+      if (!m.row(i).allFinite()) return i;
+    return -1;
+  }
+
+  void remember_episode(const env::EpisodeEnd& e) {
+    recent_[recent_next_] = e;
+    recent_next_ = (recent_next_ + 1) % kRecentEpisodes;
+    recent_count_ = std::min(recent_count_ + 1, kRecentEpisodes);
+    ++episodes_;
+  }
+
+  void update() {
+    const double lr = current_lr();
+    optimizer_.set_lr(lr);
+    const Index samples = buffer_.samples();
+    double pg = 0, vl = 0, ent = 0, kl = 0, akl = 0, cf = 0;
+    long minibatches = 0;
+    int epochs_run = 0;
+    bool stop = false;
+    for (int epoch = 0; epoch < config_.epochs && !stop; ++epoch) {
+      std::iota(order_.begin(), order_.end(), Index(0));
+      std::shuffle(order_.begin(), order_.end(), rng_);
+      ++epochs_run;
+      Index mb = 0;
+      for (Index begin = 0; begin < samples; begin += config_.minibatch, ++mb) {
+        Learner& L = samples - begin >= config_.minibatch ? *full_ : *tail_;
+        gather(L, begin);
+        L.graph.forward();
+        const PpoLoss<S>& loss = L.loss;
+        const double total = double(loss.total.value()(0, 0));
+        const double approx_kl = loss.approx_kl();
+        if (!std::isfinite(total)) {
+          std::ostringstream os;
+          os << where() << ", epoch " << epoch + 1 << ", minibatch " << mb + 1
+             << ": the loss is " << total << " (surrogate " << loss.surrogate.value()(0, 0)
+             << ", value loss " << loss.value_loss.value()(0, 0) << ", entropy "
+             << loss.entropy.value()(0, 0) << ")";
+          throw ValueError(os.str());
+        }
+        if (config_.target_kl > 0 && approx_kl > 1.5 * config_.target_kl) {
+          stop = true;  // SB3: this minibatch is not applied
+          break;
+        }
+        L.graph.backward(loss.total);
+        for (const auto& p : params_)
+          if (!p.frozen() &&
+              !Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->grad, p.size())
+                   .allFinite())
+            throw ValueError(where() + ", epoch " + std::to_string(epoch + 1) + ", minibatch " +
+                             std::to_string(mb + 1) + ": the gradient of parameter '" + p.name +
+                             "' holds a NaN or infinity (loss " + std::to_string(total) + ")");
+        if (config_.max_grad_norm > 0) optim::clip_grad_norm(params_, config_.max_grad_norm);
+        optimizer_.step();
+        ++n_updates_;
+        ++minibatches;
+        pg += -double(loss.surrogate.value()(0, 0));
+        vl += double(loss.value_loss.value()(0, 0));
+        ent += -double(loss.entropy.value()(0, 0));
+        if (loss.kl.valid()) kl += double(loss.kl.value()(0, 0));
+        akl += approx_kl;
+        cf += loss.clip_fraction(config_.loss.clip);
+        stats_.loss = total;
+      }
+    }
+    check_parameters("after the update");
+    const double n = double(std::max<long>(minibatches, 1));
+    stats_.policy_gradient_loss = pg / n;
+    stats_.value_loss = vl / n;
+    stats_.entropy_loss = ent / n;
+    stats_.kl_penalty = kl / n;
+    stats_.approx_kl = akl / n;
+    stats_.clip_fraction = cf / n;
+    stats_.learning_rate = lr;
+    stats_.clip_range = config_.loss.clip;
+    stats_.n_updates = n_updates_;
+    stats_.epochs_run = epochs_run;
+    stats_.explained_variance = explained_variance();
+    const auto ls = actor_.log_std();
+    stats_.std = double(ls.template cast<double>().array().exp().mean());
+  }
+
+  // Copies minibatch rows order_[begin, begin + rows) into the learner's inputs.
+  void gather(Learner& L, Index begin) {
+    const Index rows = L.observations.rows();
+    PpoLoss<S>& loss = L.loss;
+    auto actions = loss.actions.value();
+    auto old_lp = loss.old_log_probs.value();
+    auto adv = loss.advantages.value();
+    auto ret = loss.returns.value();
+    auto old_v = loss.old_values.value();
+    auto old_mean = loss.old_means.value();
+    auto old_ls = loss.old_log_stds.value();
+    for (Index r = 0; r < rows; ++r) {
+      const Index k = order_[std::size_t(begin + r)];
+      L.observations.row(r) = buffer_.observations.row(k);
+      actions.row(r) = buffer_.actions.row(k);
+      old_mean.row(r) = buffer_.means.row(k);
+      old_ls.row(r) = buffer_.log_stds.row(k);
+      old_lp(r, 0) = S(buffer_.log_probs.data()[k]);
+      adv(r, 0) = S(buffer_.advantages.data()[k]);
+      ret(r, 0) = S(buffer_.returns.data()[k]);
+      old_v(r, 0) = S(buffer_.values.data()[k]);
+    }
+    if (config_.normalize_advantage && rows > 1) {  // torch's unbiased std, as SB3
+      const double mean = adv.template cast<double>().mean();
+      const double var = (adv.template cast<double>().array() - mean).square().sum() /
+                         double(rows - 1);
+      adv = ((adv.template cast<double>().array() - mean) / (std::sqrt(var) + 1e-8))
+                .template cast<S>()
+                .matrix();
+    }
+    policy_.set_observations(L.net, ObservationBatch<S>{env_.morphology(), L.observations});
+  }
+
+  double current_lr() const {
+    if (!config_.anneal_lr) return config_.lr;
+    if (planned_iterations_ <= 0)
+      throw UsageError("odm::rl::Ppo: anneal_lr needs the run's length; call plan() or learn()");
+    const double frac = 1.0 - double(iteration_ - 1) / double(planned_iterations_);
+    return config_.lr * std::max(frac, 0.0);
+  }
+
+  // 1 - Var(returns - values) / Var(returns) over the rollout (SB3's explained_variance).
+  double explained_variance() {
+    const Index n = buffer_.samples();
+    const auto ret = Eigen::Map<const Eigen::ArrayXd>(buffer_.returns.data(), n);
+    const auto val = Eigen::Map<const Eigen::ArrayXd>(buffer_.values.data(), n);
+    const double var_ret = (ret - ret.mean()).square().mean();
+    residuals_ = ret - val;
+    const double var_diff = (residuals_.array() - residuals_.mean()).square().mean();
+    return var_ret == 0 ? std::numeric_limits<double>::quiet_NaN() : 1.0 - var_diff / var_ret;
+  }
+
+  Env& env_;
+  P& policy_;
+  PpoConfig config_;
+  std::uint64_t seed_;
+  std::mt19937_64 rng_;
+  GaussianActor<P> actor_;
+  RolloutBuffer<S> buffer_;
+  std::vector<nn::NamedParam<S>> params_;
+  optim::AdamW<S> optimizer_;
+  std::unique_ptr<Learner> full_, tail_;
+  std::vector<Index> order_;
+  RowMatrix<double> env_actions_;
+  RowMatrix<S> scratch_observations_;
+  Eigen::VectorXd scratch_values_, residuals_;
+  std::vector<env::EpisodeEnd> recent_;
+  std::size_t recent_next_ = 0, recent_count_ = 0;
+  long episodes_ = 0;
+  long iteration_ = 0, timesteps_ = 0, timesteps_at_start_ = 0, n_updates_ = 0;
+  long planned_iterations_ = 0;
+  bool started_ = false;
+  std::chrono::steady_clock::time_point start_time_;
+  IterationStats stats_;
+};
+
+}  // namespace odm::rl

@@ -1,0 +1,79 @@
+// PPO's settings and the two presets: `sb3` (stable-baselines3's defaults, the tuned default
+// that learns) and `paper` (the ODM paper's hyperparameter table). Which one produced a result
+// is part of the result: log preset_name with it.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <string>
+
+#include "odm/rl/ppo_loss.hpp"
+
+namespace odm::rl {
+
+struct PpoConfig {
+  std::string preset_name = "sb3";
+  Index steps_per_env = 2048;  // T: rollout length of each copy per iteration (SB3 n_steps)
+  Index minibatch = 64;        // samples per gradient step (SB3 batch_size)
+  int epochs = 10;             // passes over the rollout per iteration
+  double lr = 3e-4;
+  bool anneal_lr = false;      // linear from lr to 0 over the run (CleanRL); SB3: constant
+  double gamma = 0.99;
+  double lambda = 0.95;        // GAE
+  PpoLossOptions loss{};       // eps, value clip, beta, eta_A, eta_C, entropy
+  bool normalize_advantage = true;  // per minibatch, as SB3
+  double max_grad_norm = 0.5;  // global gradient-norm clip; 0: off
+  double target_kl = 0.0;      // > 0: end the iteration's epochs once approx_kl > 1.5 target_kl
+  double adam_eps = 1e-5;
+  double weight_decay = 0.0;   // decoupled (AdamW)
+  // Applied by whoever builds the environment (the vector env's normalisation wrappers), kept
+  // here so a preset is complete.
+  bool normalize_observations = true;
+  bool normalize_rewards = true;
+  double normalization_clip = 10.0;
+
+  // SB3's PPO defaults (FACTS.md), the default.
+  static PpoConfig sb3() { return PpoConfig{}; }
+
+  // The paper's table: gamma 0.90, eps 0.1, beta 0.1, lambda 0.1, eta_A -1, eta_C 0.1, finetuning
+  // lr 5e-4, Adam with weight decay 0.01, T = 1000 per actor. What the paper leaves open
+  // (minibatch, epochs, clipping of gradients, normalisation) is SB3's.
+  static PpoConfig paper() {
+    PpoConfig c;
+    c.preset_name = "paper";
+    c.steps_per_env = 1000;
+    c.lr = 5e-4;
+    c.gamma = 0.90;
+    c.lambda = 0.1;
+    c.loss = {.clip = 0.1, .clip_value = 0.0, .kl_coef = 0.1, .actor_coef = -1.0,
+              .critic_coef = 0.1, .entropy_coef = 0.0};
+    c.weight_decay = 0.01;
+    return c;
+  }
+
+  // Throws ValueError naming the first bad setting.
+  void validate() const {
+    auto bad = [](const std::string& what) { throw ValueError("odm::rl::PpoConfig: " + what); };
+    if (steps_per_env < 1) bad("steps_per_env must be at least 1");
+    if (minibatch < 1) bad("minibatch must be at least 1");
+    if (epochs < 1) bad("epochs must be at least 1");
+    if (!(lr >= 0 && std::isfinite(lr))) bad("lr must be finite and >= 0");
+    if (!(gamma >= 0 && gamma <= 1)) bad("gamma must lie in [0, 1]");
+    if (!(lambda >= 0 && lambda <= 1)) bad("lambda must lie in [0, 1]");
+    if (!(max_grad_norm >= 0)) bad("max_grad_norm must be >= 0 (0: off)");
+    if (!(target_kl >= 0)) bad("target_kl must be >= 0 (0: off)");
+    if (!(adam_eps > 0)) bad("adam_eps must be > 0");
+    if (!(weight_decay >= 0)) bad("weight_decay must be >= 0");
+    if (!(normalization_clip > 0)) bad("normalization_clip must be > 0");
+    loss.validate();
+  }
+};
+
+// A preset by name ("sb3" or "paper"); anything else is a ValueError listing both.
+inline PpoConfig ppo_preset(const std::string& name) {
+  if (name == "sb3" || name == "default") return PpoConfig::sb3();
+  if (name == "paper") return PpoConfig::paper();
+  throw ValueError("odm::rl::ppo_preset: unknown preset '" + name + "' (known: sb3, paper)");
+}
+
+}  // namespace odm::rl
