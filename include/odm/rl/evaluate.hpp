@@ -24,7 +24,7 @@ struct EvaluationResult {
   std::vector<Index> lengths;
 };
 
-template <VectorEnvironment Env, Agent A>
+template <env::VectorEnvironment Env, Agent A>
 EvaluationResult evaluate(Env& env, A& agent, Index episodes, std::uint64_t seed,
                           bool deterministic, long max_steps = 100'000'000) {
   if (episodes < 1) throw ValueError("odm::rl::evaluate: episodes must be at least 1");

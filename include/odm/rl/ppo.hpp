@@ -1,4 +1,5 @@
-// Ppo: the PPO trainer over a vector environment and any ActorCritic.
+// Ppo: the PPO trainer over any env::VectorEnvironment (VectorEnv, or it wrapped in
+// NormalizeObservation / ScaleReward) and any ActorCritic.
 //
 // One iteration (iterate()):
 //   1. rollout: T steps of the N copies; each step is one batched policy forward for all N
@@ -28,6 +29,7 @@
 #include <string>
 #include <vector>
 
+#include "odm/env/vector_environment.hpp"
 #include "odm/optim/adam.hpp"
 #include "odm/optim/clip.hpp"
 #include "odm/rl/gaussian_actor.hpp"
@@ -36,23 +38,6 @@
 #include "odm/rl/rollout_buffer.hpp"
 
 namespace odm::rl {
-
-// What PPO uses of a vector environment (env::VectorEnv and its normalising wrappers).
-template <class V>
-concept VectorEnvironment = requires(V& v, const V& cv, std::uint64_t seed, Index i,
-                                     const RowMatrix<double>& actions) {
-  { cv.size() } -> std::convertible_to<Index>;
-  { cv.morphology() } -> std::same_as<const env::Morphology&>;
-  v.reset(seed);
-  v.step(actions);
-  { cv.flat_observations() } -> std::convertible_to<const RowMatrix<double>&>;
-  { cv.rewards() } -> std::convertible_to<const Eigen::VectorXd&>;
-  { cv.terminated(i) } -> std::convertible_to<bool>;
-  { cv.truncated(i) } -> std::convertible_to<bool>;
-  { cv.final_observation(i).flat } -> std::convertible_to<const Eigen::VectorXd&>;
-  { cv.episode(i).episode_return } -> std::convertible_to<double>;
-  { cv.episode(i).length } -> std::convertible_to<Index>;
-};
 
 // One iteration's numbers, named as SB3 logs them (time/..., rollout/..., train/...).
 struct IterationStats {
@@ -78,7 +63,7 @@ struct IterationStats {
   int epochs_run = 0;             // < epochs when approx-KL stopped the iteration early
 };
 
-template <VectorEnvironment Env, ActorCritic P>
+template <env::VectorEnvironment Env, ActorCritic P>
 class Ppo {
  public:
   using S = typename P::Scalar;
