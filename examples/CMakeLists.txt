@@ -1,2 +1,9 @@
 add_executable(fit_function fit_function/main.cpp)
 target_link_libraries(fit_function PRIVATE odm::odm odm_warnings)
+
+# odm: the example trainer (train / eval subcommands) on the pure C++ bodies. The target is
+# odm_trainer because `odm` is the library; the program is called odm.
+find_package(Threads REQUIRED)
+add_executable(odm_trainer trainer/main.cpp)
+set_target_properties(odm_trainer PROPERTIES OUTPUT_NAME odm)
+target_link_libraries(odm_trainer PRIVATE odm::odm odm_warnings Threads::Threads)

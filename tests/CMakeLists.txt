@@ -121,3 +121,53 @@ odm_test(rl_ppo_test)
 target_link_libraries(rl_ppo_test PRIVATE Threads::Threads)
 odm_test(rl_learning_test)
 target_link_libraries(rl_learning_test PRIVATE Threads::Threads)
+
+# The example trainer (examples/trainer, program `odm`): a short run, evaluation of its checkpoint,
+# the Random baseline, refusals by name, and Ctrl-C then --resume.
+if(TARGET odm_trainer)
+  set(ODM_TRAINER_OUT ${CMAKE_CURRENT_BINARY_DIR}/odm_trainer_out)
+  add_test(NAME example.odm_train_short
+    COMMAND odm_trainer train --steps 16384 --envs 2 --checkpoint-every 8192 --out ${ODM_TRAINER_OUT})
+  set_tests_properties(example.odm_train_short PROPERTIES FIXTURES_SETUP odm_trained
+    PASS_REGULAR_EXPRESSION "done at step 16384: ep_rew_mean -[0-9.]+; wrote")
+  add_test(NAME example.odm_eval_checkpoint
+    COMMAND odm_trainer eval --checkpoint ${ODM_TRAINER_OUT}/checkpoint.safetensors --episodes 8)
+  set_tests_properties(example.odm_eval_checkpoint PROPERTIES FIXTURES_REQUIRED odm_trained
+    PASS_REGULAR_EXPRESSION "ppo on reacher2, 8 episodes \\(deterministic\\): return -[0-9.]+ \\+- [0-9.]+, length 50.0")
+  add_test(NAME example.odm_eval_random COMMAND odm_trainer eval --algo random --body reacher3 --episodes 8)
+  set_tests_properties(example.odm_eval_random PROPERTIES
+    PASS_REGULAR_EXPRESSION "random on reacher3, 8 episodes")
+  add_test(NAME example.odm_resume_other_body
+    COMMAND odm_trainer train --resume ${ODM_TRAINER_OUT}/checkpoint.safetensors --body reacher3)
+  set_tests_properties(example.odm_resume_other_body PROPERTIES FIXTURES_REQUIRED odm_trained
+    PASS_REGULAR_EXPRESSION "is a run of body 'reacher2', not 'reacher3'")
+  foreach(case
+      "unknown_body|train --body walker|unknown body 'walker'"
+      "unknown_preset|train --preset tuned|unknown preset 'tuned' \\(known: sb3, paper\\)"
+      "unknown_flag|train --speed 3|unknown flag --speed"
+      "unknown_command|fly|unknown command 'fly'"
+      "missing_checkpoint|eval --checkpoint nowhere.safetensors|no file 'nowhere.safetensors'"
+      "missing_resume|train --resume nowhere.safetensors|--resume: no file 'nowhere.safetensors'")
+    string(REPLACE "|" ";" parts "${case}")
+    list(GET parts 0 name)
+    list(GET parts 1 args)
+    list(GET parts 2 message)
+    separate_arguments(args)
+    add_test(NAME example.odm_rejects_${name} COMMAND odm_trainer ${args})
+    set_tests_properties(example.odm_rejects_${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
+  endforeach()
+  add_test(NAME example.odm_train_from_config_file
+    COMMAND odm_trainer train --config ${CMAKE_CURRENT_SOURCE_DIR}/trainer/paper_short.cfg --steps 4096
+      --envs 4 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_config_out)
+  set_tests_properties(example.odm_train_from_config_file PROPERTIES
+    PASS_REGULAR_EXPRESSION "preset 'paper \\+ [^']*paper_short.cfg'.*done at step 4096")
+  add_test(NAME example.odm_rejects_unknown_setting
+    COMMAND odm_trainer train --config ${CMAKE_CURRENT_SOURCE_DIR}/trainer/unknown_setting.cfg)
+  set_tests_properties(example.odm_rejects_unknown_setting PROPERTIES
+    PASS_REGULAR_EXPRESSION "unknown_setting.cfg:2: unknown setting 'speed'")
+  add_test(NAME example.odm_interrupt_and_resume
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/interrupt_and_resume.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_interrupt_out)
+  set_tests_properties(example.odm_interrupt_and_resume PROPERTIES
+    PASS_REGULAR_EXPRESSION "interrupt and resume: ok" TIMEOUT 120)
+endif()

@@ -137,6 +137,18 @@ class Ppo {
     return stats_;
   }
 
+  // Continues a run from a checkpoint: counters as they were (they drive annealing and the
+  // logs). The environment is reset with seed + iteration at the next iterate(): episodes that
+  // were in flight when the checkpoint was written start again.
+  void resume_at(long iteration, long timesteps, long n_updates) {
+    if (iteration < 0 || timesteps < 0 || n_updates < 0)
+      throw ValueError("odm::rl::Ppo::resume_at: negative counters");
+    iteration_ = iteration;
+    timesteps_ = timesteps_at_start_ = timesteps;
+    n_updates_ = n_updates;
+    seed_ += std::uint64_t(iteration);
+  }
+
   long iteration() const { return iteration_; }
   long timesteps() const { return timesteps_; }
   const IterationStats& stats() const { return stats_; }

@@ -1,0 +1,312 @@
+// odm: the example trainer. Subcommands:
+//
+//   odm train --body reacher2 --algo ppo --steps 200000 --seed 0 --envs 8 --preset sb3 --out runs/r2
+//   odm train ... --resume runs/r2/checkpoint.safetensors      (continue a run)
+//   odm eval  --checkpoint runs/r2/checkpoint.safetensors --episodes 20 [--stochastic 1]
+//   odm eval  --body reacher2 --algo random --episodes 20       (the Random baseline)
+//
+// While training it prints one progress line (steps, steps/s, ETA, recent mean return), writes
+// <out>/progress.csv (SB3's column names) every iteration, a checkpoint every --checkpoint-every
+// steps (parameters, Adam state, normaliser statistics, counters, RNG, settings) and at the end,
+// and <out>/learning_curve.svg. Ctrl-C ends the current iteration, saves a checkpoint and exits.
+// Bodies are the pure C++ planar reachers for now; the MuJoCo bodies come with examples/mujoco.
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "../common/cli.hpp"
+#include "config_text.hpp"
+#include "odm/env/normalize_observation.hpp"
+#include "odm/env/planar_reacher.hpp"
+#include "odm/env/scale_reward.hpp"
+#include "odm/env/time_limit.hpp"
+#include "odm/env/vector_env.hpp"
+#include "odm/io/checkpoint.hpp"
+#include "odm/io/progress.hpp"
+#include "odm/io/svg_plot.hpp"
+#include "odm/rl/evaluate.hpp"
+#include "odm/rl/mlp_actor_critic.hpp"
+#include "odm/rl/ppo.hpp"
+#include "odm/rl/random_policy.hpp"
+
+namespace {
+
+using namespace odm;
+using Reacher = env::TimeLimit<env::PlanarReacher>;
+using Vec = env::VectorEnv<Reacher>;
+using ObsNorm = env::NormalizeObservation<Vec>;
+using RewardNorm = env::ScaleReward<ObsNorm>;
+using Policy = rl::MlpActorCritic<float>;
+
+volatile std::sig_atomic_t g_interrupted = 0;
+extern "C" void on_interrupt(int) { g_interrupted = 1; }
+
+// "reacher2" .. "reacher8", with "_passive" for the masked variant (last joint unactuated).
+struct Body {
+  std::string name;
+  env::PlanarReacherConfig config;
+  Index episode_steps = 50;
+};
+Body body_by_name(const std::string& name) {
+  Body b{name, {}, 50};
+  std::string rest = name;
+  if (rest.ends_with("_passive")) b.config.passive_wrist = true, rest.resize(rest.size() - 8);
+  if (rest.size() == 8 && rest.starts_with("reacher") && rest[7] >= '2' && rest[7] <= '8') {
+    b.config.links = rest[7] - '0';
+    return b;
+  }
+  throw std::invalid_argument("--body: unknown body '" + name +
+                              "' (known: reacher2 .. reacher8, each also as reacherN_passive)");
+}
+
+struct Envs {
+  Envs(const Body& body, Index copies, int threads, const rl::PpoConfig& c)
+      : raw([body](Index) { return Reacher(env::PlanarReacher{body.config}, body.episode_steps); },
+            copies, threads),
+        obs(raw, c.normalization_clip),
+        reward(obs, c.gamma, c.normalization_clip) {}
+  Vec raw;
+  ObsNorm obs;
+  RewardNorm reward;
+};
+
+std::string rng_text(const std::mt19937_64& rng) {
+  std::ostringstream os;
+  os << rng;
+  return os.str();
+}
+io::Metadata read_metadata(const std::string& path) {
+  const auto file = io::SafetensorsFile::read(path);
+  return io::Metadata(file.metadata().begin(), file.metadata().end());
+}
+const std::string& need(const io::Metadata& m, const std::string& key, const std::string& file) {
+  const auto it = m.find(key);
+  if (it == m.end()) throw std::invalid_argument(file + ": not an odm trainer checkpoint (no '" + key + "')");
+  return it->second;
+}
+io::Metadata normaliser_metadata(const std::string& prefix, const env::RunningMeanStd::State& s) {
+  auto vec = [](const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); };
+  return {{prefix + ".mean", io::encode_numbers(vec(s.mean))},
+          {prefix + ".var", io::encode_numbers(vec(s.var))},
+          {prefix + ".count", io::encode_numbers({s.count})}};
+}
+env::RunningMeanStd::State normaliser_state(const io::Metadata& m, const std::string& prefix) {
+  env::RunningMeanStd::State s;
+  const auto mean = io::decode_numbers(m, prefix + ".mean"), var = io::decode_numbers(m, prefix + ".var");
+  s.mean = Eigen::Map<const Eigen::VectorXd>(mean.data(), Index(mean.size()));
+  s.var = Eigen::Map<const Eigen::VectorXd>(var.data(), Index(var.size()));
+  s.count = io::decode_numbers(m, prefix + ".count").at(0);
+  return s;
+}
+
+// Writes to a temporary file and renames it over the old one: a crash mid-write keeps the last
+// good checkpoint.
+template <class Ppo>
+void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Envs& envs,
+          const std::string& body, std::uint64_t seed) {
+  io::Metadata meta = {{"odm.body", body},
+                       {"odm.algo", "ppo"},
+                       {"odm.preset", ppo.config().preset_name},
+                       {"odm.config", examples::config_to_text(ppo.config())},
+                       {"odm.seed", std::to_string(seed)},
+                       {"odm.iteration", std::to_string(ppo.iteration())},
+                       {"odm.timesteps", std::to_string(ppo.timesteps())},
+                       {"odm.n_updates", std::to_string(ppo.stats().n_updates)},
+                       {"odm.rng", rng_text(ppo.rng())}};
+  meta.merge(normaliser_metadata("odm.obs_norm", envs.obs.state()));
+  meta.merge(normaliser_metadata("odm.reward_norm", envs.reward.state()));
+  const auto tmp = path.string() + ".tmp";
+  io::save_checkpoint<float>(tmp, policy, ppo.optimizer(), meta);
+  std::filesystem::rename(tmp, path);
+}
+
+const char* kColumns =
+    "time/iterations,time/total_timesteps,time/fps,time/time_elapsed,rollout/ep_rew_mean,"
+    "rollout/ep_len_mean,train/approx_kl,train/clip_fraction,train/clip_range,"
+    "train/entropy_loss,train/explained_variance,train/learning_rate,train/loss,"
+    "train/n_updates,train/policy_gradient_loss,train/std,train/value_loss";
+
+int train(int argc, char** argv) {
+  examples::Cli cli(argc, argv, "odm train: train a policy with PPO on a body");
+  const std::string body_name = cli.text("body", "reacher2");
+  const std::string algo = cli.text("algo", "ppo");
+  const long steps = cli.integer("steps", 200'000, 1, 10'000'000'000L);
+  const long seed = cli.integer("seed", 0, 0, 1L << 62);
+  const long copies = cli.integer("envs", 8, 1, 4096);
+  const long threads = cli.integer("threads", 2, 1, 256);
+  const std::string preset = cli.text("preset", "sb3");
+  const std::string config_file = cli.text("config", "");
+  const std::string out_dir = cli.text("out", "runs/" + body_name);
+  const long every = cli.integer("checkpoint-every", 100'000, 1, 10'000'000'000L);
+  const std::string resume = cli.text("resume", "");
+  if (!cli.finish()) return 0;
+  if (algo != "ppo")
+    throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo; "
+                                "'random' has nothing to train, use odm eval --algo random)");
+  const Body body = body_by_name(body_name);
+  rl::PpoConfig config = rl::ppo_preset(preset);
+  if (!config_file.empty()) config = examples::config_from_file(config_file, config);
+
+  io::Metadata resumed;
+  if (!resume.empty()) {  // the checkpoint's settings win: a resumed run is the same run
+    if (!std::filesystem::exists(resume)) throw std::invalid_argument("--resume: no file '" + resume + "'");
+    resumed = read_metadata(resume);
+    if (need(resumed, "odm.body", resume) != body_name)
+      throw std::invalid_argument("--resume: " + resume + " is a run of body '" + resumed["odm.body"] +
+                                  "', not '" + body_name + "'");
+    const std::string name = need(resumed, "odm.preset", resume);
+    config = examples::config_from_text(need(resumed, "odm.config", resume), resume, {});
+    config.preset_name = name;
+  }
+  std::filesystem::create_directories(out_dir);
+  const std::filesystem::path dir(out_dir), ckpt = dir / "checkpoint.safetensors";
+
+  Envs envs(body, copies, int(threads), config);
+  Policy policy(envs.raw.morphology());
+  std::mt19937_64 init{std::uint64_t(seed)};
+  policy.reset(init);
+  auto run = [&](auto& venv) {
+    rl::Ppo ppo(venv, policy, config, std::uint64_t(seed));
+    std::ofstream csv;
+    if (!resume.empty()) {
+      io::load_checkpoint<float>(resume, policy, ppo.optimizer());
+      envs.obs.load_state(normaliser_state(resumed, "odm.obs_norm"));
+      envs.reward.load_state(normaliser_state(resumed, "odm.reward_norm"));
+      ppo.resume_at(std::stol(need(resumed, "odm.iteration", resume)),
+                    std::stol(need(resumed, "odm.timesteps", resume)),
+                    std::stol(need(resumed, "odm.n_updates", resume)));
+      std::istringstream(need(resumed, "odm.rng", resume)) >> ppo.rng();
+      csv.open(dir / "progress.csv", std::ios::app);
+      std::printf("resumed %s at step %ld\n", resume.c_str(), ppo.timesteps());
+    } else {
+      csv.open(dir / "progress.csv");
+      csv << kColumns << "\n";
+    }
+    std::printf("odm train: body %s, %ld copies, preset '%s', seed %ld, %ld steps -> %s\n",
+                body_name.c_str(), copies, config.preset_name.c_str(), seed, steps, out_dir.c_str());
+    std::signal(SIGINT, on_interrupt);
+    const long first = ppo.timesteps();  // 0, or where a resumed run stood
+    io::Progress progress(std::max(steps - first, 1L), "train", 1.0);
+    std::vector<double> xs, ys;
+    long next_checkpoint = (ppo.timesteps() / every + 1) * every;
+    bool interrupted = false;
+    try {
+      ppo.learn(steps, [&](const rl::IterationStats& s) {
+        progress.update(std::min(s.total_timesteps, steps) - first, {{"ep_rew_mean", s.ep_rew_mean}, {"ep_len", s.ep_len_mean}});
+        csv << s.iteration << ',' << s.total_timesteps << ',' << s.fps << ',' << s.time_elapsed << ','
+            << s.ep_rew_mean << ',' << s.ep_len_mean << ',' << s.approx_kl << ',' << s.clip_fraction
+            << ',' << s.clip_range << ',' << s.entropy_loss << ',' << s.explained_variance << ','
+            << s.learning_rate << ',' << s.loss << ',' << s.n_updates << ','
+            << s.policy_gradient_loss << ',' << s.std << ',' << s.value_loss << '\n';
+        csv.flush();
+        if (std::isfinite(s.ep_rew_mean)) xs.push_back(double(s.total_timesteps)), ys.push_back(s.ep_rew_mean);
+        if (s.total_timesteps >= next_checkpoint) {
+          save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
+          next_checkpoint = (s.total_timesteps / every + 1) * every;
+        }
+        if (g_interrupted) interrupted = true;
+        return !interrupted;
+      });
+    } catch (const std::exception& e) {  // a fault: keep the last good checkpoint untouched
+      std::fprintf(stderr, "odm train: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
+                   std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+      return 1;
+    }
+    save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
+    io::SvgPlot plot("PPO on " + body_name + " (preset " + config.preset_name + ")", "steps",
+                     "mean episode return (last 100)");
+    plot.add("ep_rew_mean", xs, ys);
+    plot.save((dir / "learning_curve.svg").string());
+    std::printf("%s at step %ld: ep_rew_mean %.3f; wrote %s, progress.csv, learning_curve.svg\n",
+                interrupted ? "interrupted" : "done", ppo.timesteps(), ppo.stats().ep_rew_mean,
+                ckpt.c_str());
+    return interrupted ? 130 : 0;
+  };
+  if (config.normalize_observations && config.normalize_rewards) return run(envs.reward);
+  if (config.normalize_observations) return run(envs.obs);
+  if (config.normalize_rewards)
+    throw std::invalid_argument("reward normalisation without observation normalisation is not "
+                                "offered by this trainer; set both or neither");
+  return run(envs.raw);
+}
+
+int evaluate(int argc, char** argv) {
+  examples::Cli cli(argc, argv, "odm eval: run a trained policy (or the Random baseline) for N episodes");
+  const std::string checkpoint = cli.text("checkpoint", "");
+  const std::string algo = cli.text("algo", "ppo");
+  std::string body_name = cli.text("body", "");
+  const long episodes = cli.integer("episodes", 20, 1, 1'000'000);
+  const long seed = cli.integer("seed", 12345, 0, 1L << 62);
+  const long copies = cli.integer("envs", 4, 1, 4096);
+  const long stochastic = cli.integer("stochastic", 0, 0, 1);
+  if (!cli.finish()) return 0;
+  rl::EvaluationResult r;
+  if (algo == "random") {
+    if (body_name.empty()) throw std::invalid_argument("--algo random needs --body");
+    const Body body = body_by_name(body_name);
+    Envs envs(body, copies, 2, rl::PpoConfig::sb3());
+    rl::RandomPolicy random(envs.raw.morphology());
+    r = rl::evaluate(envs.raw, random, episodes, std::uint64_t(seed), false);
+  } else if (algo == "ppo") {
+    if (checkpoint.empty()) throw std::invalid_argument("--checkpoint: needed to evaluate a PPO policy");
+    if (!std::filesystem::exists(checkpoint))
+      throw std::invalid_argument("--checkpoint: no file '" + checkpoint + "'");
+    const io::Metadata meta = read_metadata(checkpoint);
+    const std::string trained = need(meta, "odm.body", checkpoint);
+    if (!body_name.empty() && body_name != trained)
+      throw std::invalid_argument("--body: the checkpoint was trained on '" + trained + "', not '" +
+                                  body_name + "'");
+    body_name = trained;
+    const rl::PpoConfig config = examples::config_from_text(need(meta, "odm.config", checkpoint), checkpoint, {});
+    Envs envs(body_by_name(body_name), copies, 2, config);
+    Policy policy(envs.raw.morphology());
+    io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
+    rl::GaussianActor<Policy> actor(policy, copies);
+    if (config.normalize_observations) {
+      envs.obs.load_state(normaliser_state(meta, "odm.obs_norm"));
+      envs.obs.set_training(false);
+      r = rl::evaluate(envs.obs, actor, episodes, std::uint64_t(seed), stochastic == 0);
+    } else {
+      r = rl::evaluate(envs.raw, actor, episodes, std::uint64_t(seed), stochastic == 0);
+    }
+  } else {
+    throw std::invalid_argument("--algo: unknown algorithm '" + algo + "' (known: ppo, random)");
+  }
+  std::printf("%s on %s, %ld episodes (%s): return %.3f +- %.3f, length %.1f +- %.1f\n", algo.c_str(),
+              body_name.c_str(), episodes, algo == "random" ? "uniform actions"
+                                           : stochastic ? "stochastic" : "deterministic",
+              r.mean_return, r.std_return, r.mean_length, r.std_length);
+  return 0;
+}
+
+void usage() {
+  std::printf(
+      "odm: train and evaluate policies on odm's bodies\n\n"
+      "usage: odm <command> [--flag value ...]\n"
+      "  train   train with PPO (odm train --help)\n"
+      "  eval    evaluate a checkpoint or the Random baseline (odm eval --help)\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    usage();
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string command = argv[1];
+  try {
+    if (command == "train") return train(argc - 1, argv + 1);
+    if (command == "eval") return evaluate(argc - 1, argv + 1);
+    std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval)\n", command.c_str());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());
+    return 2;
+  }
+}
