@@ -157,16 +157,17 @@ TEST(Ppo, NamesANanParameterAndTheIteration) {
   }
 }
 
-// A reacher whose reward turns NaN at step 5 of its first episode.
+// A reacher whose reward turns to `bad` at step 5 of its first episode.
 struct FaultyReacher {
   env::PlanarReacher inner{env::PlanarReacherConfig{}};
   env::Step step_;
   int steps = 0;
+  double bad = std::numeric_limits<double>::quiet_NaN();
   const env::Morphology& morphology() const { return inner.morphology(); }
   const env::Observation& reset(std::uint64_t seed) { return inner.reset(seed); }
   const env::Step& step(std::span<const double> a) {
     step_ = inner.step(a);
-    if (++steps == 5) step_.reward = std::numeric_limits<double>::quiet_NaN();
+    if (++steps == 5) step_.reward = bad;
     return step_;
   }
 };
@@ -184,6 +185,29 @@ TEST(Ppo, NamesANanRewardWithStepAndCopy) {
     const std::string m = e.what();
     EXPECT_NE(m.find("iteration 1, step 4: copy 0 returned reward nan"), std::string::npos) << m;
   }
+}
+
+TEST(Ppo, NamesANonFiniteLossAndKeepsTheParameters) {
+  // 1e39 is a finite double but overflows the float policy's advantages: the loss is NaN.
+  env::VectorEnv<FaultyReacher> venv([](Index) {
+    FaultyReacher r;
+    r.bad = 1e39;
+    return r;
+  }, 2, 1);
+  MlpActorCritic<float> policy(venv.morphology());
+  std::mt19937_64 init(1);
+  policy.reset(init);
+  const std::vector<float> before = all_parameters(policy);
+  Ppo ppo(venv, policy, small_config(), 1);
+  try {
+    ppo.iterate();
+    FAIL() << "a NaN loss went unnoticed";
+  } catch (const ValueError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("iteration 1, epoch 1, minibatch 1: the loss is "), std::string::npos) << m;
+    EXPECT_NE(m.find("nan (surrogate"), std::string::npos) << m;
+  }
+  EXPECT_EQ(all_parameters(policy), before);  // no step was taken with it
 }
 
 TEST(Ppo, RejectsBadSetups) {
