@@ -118,9 +118,10 @@ TEST(Ppo, AnnealsTheLearningRateLinearly) {
   EXPECT_THROW(ppo.iterate(), UsageError);  // the run's length is unknown
   std::vector<double> lrs;
   ppo.learn(4 * 64 * 2, [&](const IterationStats& s) { return lrs.push_back(s.learning_rate), true; });
-  EXPECT_EQ(lrs.size(), 3u);  // the failed call counted as iteration 1 of the plan
-  EXPECT_DOUBLE_EQ(lrs[0], 3e-4 * (1 - 1.0 / 4));
-  EXPECT_DOUBLE_EQ(lrs[2], 3e-4 * (1 - 3.0 / 4));
+  ASSERT_EQ(lrs.size(), 4u);  // CleanRL's rule: lr (1 - (iteration - 1) / iterations)
+  EXPECT_DOUBLE_EQ(lrs[0], 3e-4);
+  EXPECT_DOUBLE_EQ(lrs[1], 3e-4 * (1 - 1.0 / 4));
+  EXPECT_DOUBLE_EQ(lrs[3], 3e-4 * (1 - 3.0 / 4));
 }
 
 TEST(Ppo, ApproxKlStopsTheEpochsEarly) {

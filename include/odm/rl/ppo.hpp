@@ -69,14 +69,13 @@ class Ppo {
   using S = typename P::Scalar;
 
   Ppo(Env& env, P& policy, PpoConfig config, std::uint64_t seed)
-      : env_(env), policy_(policy), config_(std::move(config)), seed_(seed), rng_(seed),
+      : env_(env), policy_(policy), config_(validated(std::move(config))), seed_(seed), rng_(seed),
         actor_(policy, env.size()),
         buffer_(config_.steps_per_env, env.size(), env.morphology().flat_obs_size(),
                 env.morphology().flat_action_size()),
         params_(policy.parameters()),
         optimizer_(params_, {.lr = config_.lr, .eps = config_.adam_eps,
                              .weight_decay = config_.weight_decay}) {
-    config_.validate();
     const env::Morphology& m = env.morphology();
     if (m.flat_obs_size() != policy.morphology().flat_obs_size() ||
         m.flat_action_size() != policy.morphology().flat_action_size())
@@ -119,6 +118,8 @@ class Ppo {
   // One rollout and one update; resets the environment with the seed on the first call.
   const IterationStats& iterate() {
     using Clock = std::chrono::steady_clock;
+    if (config_.anneal_lr && planned_iterations_ <= 0)
+      throw UsageError("odm::rl::Ppo: anneal_lr needs the run's length; call plan() or learn()");
     if (!started_) {
       env_.reset(seed_);
       start_time_ = Clock::now();
@@ -159,6 +160,11 @@ class Ppo {
 
  private:
   static constexpr std::size_t kRecentEpisodes = 100;  // SB3's ep_info_buffer
+
+  static PpoConfig validated(PpoConfig c) {
+    c.validate();
+    return c;
+  }
 
   // One minibatch size's graph: the policy's network, the loss, and the gathered inputs.
   struct Learner {
@@ -373,8 +379,6 @@ class Ppo {
 
   double current_lr() const {
     if (!config_.anneal_lr) return config_.lr;
-    if (planned_iterations_ <= 0)
-      throw UsageError("odm::rl::Ppo: anneal_lr needs the run's length; call plan() or learn()");
     const double frac = 1.0 - double(iteration_ - 1) / double(planned_iterations_);
     return config_.lr * std::max(frac, 0.0);
   }
