@@ -3,7 +3,9 @@
 // settings and both log-std layouts, a hand-worked clipping case, and bad options.
 #include <cmath>
 
+#include "odm/rl/mlp_actor_critic.hpp"
 #include "odm/rl/ppo_loss.hpp"
+#include "support/rl_bodies.hpp"
 #include "support/golden.hpp"
 #include "support/test_support.hpp"
 
@@ -87,6 +89,30 @@ TEST(PpoLoss, GradientsInDoubleBothSettingsBothLogStdLayouts) {
                                                ad::param("log_std", ls),
                                                ad::param("value", ref["value"])}));
     }
+}
+
+TEST(PpoLoss, GradientsThroughTheMlpPolicyInDouble) {
+  // The whole chain PPO needs: observations -> SB3 MLP -> loss, w.r.t. every policy parameter.
+  const test::Golden ref("ppo_loss.txt");
+  MlpActorCritic<double> policy(test::flat_morphology("b", 4, 3), {6, 5});
+  std::mt19937_64 init(2);
+  policy.reset(init);
+  for (const auto& np : policy.parameters())  // away from the tiny 0.01 head, log_std nonzero
+    for (Index k = 0; k < np.size(); ++k) np.slot->value[k] = 0.7 * std::sin(1.3 * double(k) + double(np.size()));
+  std::vector<ad::Slot<double>*> slots;
+  for (const auto& np : policy.parameters()) slots.push_back(np.slot);
+  const Eigen::MatrixXd obs = test::random_matrix(7, 4, 21);
+  for (const PpoLossOptions& options : {sb3_options(), paper_options()}) {
+    ad::GraphBuilder build = [&](Graph<double>& g, const V&) -> Var<double> {
+      auto net = policy.build(g, 7);
+      policy.set_observations(net, ObservationBatch<double>{policy.morphology(), obs});
+      const auto loss = build_ppo_loss<double>(g, net.heads, options);
+      fill(loss, ref);
+      return loss.total;
+    };
+    const auto report = ad::check_gradients(build, {}, slots);
+    EXPECT_TRUE(report.ok) << report.message;
+  }
 }
 
 TEST(PpoLoss, ClippingByHand) {

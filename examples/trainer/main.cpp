@@ -195,6 +195,7 @@ int train(int argc, char** argv) {
     std::vector<double> xs, ys;
     long next_checkpoint = (ppo.timesteps() / every + 1) * every;
     bool interrupted = false;
+    double rollout_seconds = 0, update_seconds = 0;
     try {
       ppo.learn(steps, [&](const rl::IterationStats& s) {
         progress.update(std::min(s.total_timesteps, steps) - first, {{"ep_rew_mean", s.ep_rew_mean}, {"ep_len", s.ep_len_mean}});
@@ -204,6 +205,7 @@ int train(int argc, char** argv) {
             << s.learning_rate << ',' << s.loss << ',' << s.n_updates << ','
             << s.policy_gradient_loss << ',' << s.std << ',' << s.value_loss << '\n';
         csv.flush();
+        rollout_seconds += s.rollout_seconds, update_seconds += s.update_seconds;
         if (std::isfinite(s.ep_rew_mean)) xs.push_back(double(s.total_timesteps)), ys.push_back(s.ep_rew_mean);
         if (s.total_timesteps >= next_checkpoint) {
           save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
@@ -225,6 +227,7 @@ int train(int argc, char** argv) {
     std::printf("%s at step %ld: ep_rew_mean %.3f; wrote %s, progress.csv, learning_curve.svg\n",
                 interrupted ? "interrupted" : "done", ppo.timesteps(), ppo.stats().ep_rew_mean,
                 ckpt.c_str());
+    std::printf("time: rollouts %.2f s, updates %.2f s\n", rollout_seconds, update_seconds);
     return interrupted ? 130 : 0;
   };
   if (config.normalize_observations && config.normalize_rewards) return run(envs.reward);

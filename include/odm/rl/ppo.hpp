@@ -61,6 +61,8 @@ struct IterationStats {
   double clip_range = 0;          // train/clip_range
   long n_updates = 0;             // train/n_updates: gradient steps so far
   int epochs_run = 0;             // < epochs when approx-KL stopped the iteration early
+  double rollout_seconds = 0;     // this iteration's time in the rollout (environment + acting)
+  double update_seconds = 0;      // ... and in the update (GAE excluded: it is in the rollout)
 };
 
 template <env::VectorEnvironment Env, ActorCritic P>
@@ -127,8 +129,12 @@ class Ppo {
     }
     ++iteration_;
     check_parameters("at the start of the iteration");
+    const auto t0 = Clock::now();
     collect_rollout();
+    const auto t1 = Clock::now();
     update();
+    stats_.rollout_seconds = std::chrono::duration<double>(t1 - t0).count();
+    stats_.update_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
     stats_.iteration = iteration_;
     stats_.total_timesteps = timesteps_;
     stats_.time_elapsed = std::chrono::duration<double>(Clock::now() - start_time_).count();
