@@ -134,6 +134,15 @@ if(TARGET odm_trainer)
     COMMAND odm_trainer eval --checkpoint ${ODM_TRAINER_OUT}/checkpoint.safetensors --episodes 8)
   set_tests_properties(example.odm_eval_checkpoint PROPERTIES FIXTURES_REQUIRED odm_trained
     PASS_REGULAR_EXPRESSION "ppo on reacher2, 8 episodes \\(deterministic\\): return -[0-9.]+ \\+- [0-9.]+, length 50.0")
+  find_package(Python3 COMPONENTS Interpreter)
+  if(Python3_Interpreter_FOUND)
+    add_test(NAME example.odm_checkpoint_holds_normalisers_and_optimizer
+      COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/trainer/checkpoint_keys.py
+        ${ODM_TRAINER_OUT}/checkpoint.safetensors)
+    set_tests_properties(example.odm_checkpoint_holds_normalisers_and_optimizer PROPERTIES
+      FIXTURES_REQUIRED odm_trained
+      PASS_REGULAR_EXPRESSION "action_net.weight.*log_std.*optim.log_std.exp_avg_sq.*metadata:.*odm.config.*odm.obs_norm.count odm.obs_norm.mean odm.obs_norm.var.*odm.reward_norm.var.*odm.rng.*obs_norm.mean entries: 11")
+  endif()
   add_test(NAME example.odm_eval_random COMMAND odm_trainer eval --algo random --body reacher3 --episodes 8)
   set_tests_properties(example.odm_eval_random PROPERTIES
     PASS_REGULAR_EXPRESSION "random on reacher3, 8 episodes")

@@ -116,6 +116,7 @@ TEST(Gae, RejectsMismatchedShapesAndBadCoefficients) {
   EXPECT_THROW(compute_gae({r, r, ends, r, last}, 0.9, std::nan(""), adv, ret), ValueError);
   try {
     compute_gae({r, v, ends, r, last}, 0.9, 0.9, adv, ret);
+    FAIL() << "mismatched values were accepted";
   } catch (const ShapeError& e) {
     EXPECT_NE(std::string(e.what()).find("values are 2x3"), std::string::npos) << e.what();
   }
