@@ -11,8 +11,10 @@
 //      PPO loss, backward, clip the gradient norm, AdamW step, with the learning rate annealed
 //      if asked; stop the epochs early when approx_kl exceeds 1.5 target_kl (SB3's rule).
 // A NaN or infinity in a parameter, an observation, a reward, an action, the loss or a gradient
-// raises odm::ValueError naming the iteration, where it was found and which parameter; the
-// parameters are then as they were before the failing optimizer step.
+// raises odm::ValueError naming the iteration, where it was found and which parameter. A bad
+// loss or gradient is caught before its optimizer step, so no step is taken with it; a
+// parameter that a step itself made non-finite is reported at the end of the update (the
+// caller keeps its last good checkpoint).
 // Everything is allocated in the constructor: a steady-state iteration allocates nothing.
 #pragma once
 
