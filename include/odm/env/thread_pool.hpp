@@ -68,7 +68,7 @@ class ThreadPool {
     fn_ = [](void* ctx, Index i) { (*static_cast<Task*>(ctx))(i); };
     ctx_ = &task;
     items_.store(items, std::memory_order_relaxed);
-    grain_.store(std::max<Index>(1, items / (4 * Index(size_))), std::memory_order_relaxed);
+    grain_.store(std::max<Index>(1, items / (8 * Index(size_))), std::memory_order_relaxed);
     done_.store(0, std::memory_order_relaxed);
     if (size_ > 1) {
       {
@@ -127,10 +127,11 @@ class ThreadPool {
     }
   }
 
-  // Spins (pausing, yielding the core now and then) up to ~20 us for `ready`.
+  // Spins (pausing, yielding the core now and then) up to ~50 us for `ready`: long enough to
+  // cover a step's imbalance between threads (about one copy) so workers rarely need a wake-up.
   template <class Ready>
   static bool spin_until(Ready ready) {
-    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(20);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(50);
     for (unsigned i = 1;; ++i) {
       if (ready()) return true;
 #if defined(__x86_64__) || defined(__i386__)
