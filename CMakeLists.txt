@@ -5,6 +5,7 @@ include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)  # the kernel thread pool and VectorEnv use std::thread
 
 # The library: headers only. No optimisation or -march flags here; they would leak into every
 # consumer (and -ffast-math would break their NaN checks). CMakePresets.json carries them.
@@ -14,7 +15,7 @@ target_include_directories(odm INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_features(odm INTERFACE cxx_std_20)
-target_link_libraries(odm INTERFACE Eigen3::Eigen)
+target_link_libraries(odm INTERFACE Eigen3::Eigen Threads::Threads)
 
 if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
   set(ODM_IS_TOP_LEVEL ON)
