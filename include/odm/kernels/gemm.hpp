@@ -289,7 +289,7 @@ void gemm_serial(Index M, Index N, Index K, const S* A, Index lda, Trans ta, con
 // With more than one thread (ODM_NUM_THREADS, set_num_threads) a product of at least
 // kParallelFlops is cut into one block of rows (or of columns, when N > M) per thread. Every
 // element is still summed over K in the same order, so the result does not depend on the count.
-inline constexpr double kParallelFlops = 4e6;  // ~20 us on one core: well above the hand-off cost
+inline constexpr double kParallelFlops = 1e6;  // ~5 us on one core; a hand-off to a spinning worker costs well under 1 us
 
 template <class S>
 void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B, Index ldb,
