@@ -9,3 +9,8 @@ find_package(Threads REQUIRED)
 add_executable(odm_trainer trainer/main.cpp)
 set_target_properties(odm_trainer PROPERTIES OUTPUT_NAME odm)
 target_link_libraries(odm_trainer PRIVATE odm::odm odm_warnings Threads::Threads)
+# With the MuJoCo adapter built, the trainer also runs the MuJoCo bodies and Unimal files.
+if(TARGET odm_mujoco)
+  target_link_libraries(odm_trainer PRIVATE odm_mujoco)
+  target_compile_definitions(odm_trainer PRIVATE ODM_TRAINER_MUJOCO)
+endif()

@@ -207,6 +207,35 @@ if(TARGET odm_trainer)
     COMMAND odm_trainer train --config ${CMAKE_CURRENT_SOURCE_DIR}/trainer/unknown_setting.cfg)
   set_tests_properties(example.odm_rejects_unknown_setting PROPERTIES
     PASS_REGULAR_EXPRESSION "unknown_setting.cfg:2: unknown setting 'speed'")
+  # The MuJoCo bodies through the same trainer: 5 iterations lift hopper's deterministic return
+  # from the Random baseline's ~16 to over 100 (224 when measured); unknown names list the known.
+  if(TARGET odm_mujoco)
+    set(ODM_HOPPER_OUT ${CMAKE_CURRENT_BINARY_DIR}/odm_hopper_out)
+    add_test(NAME example.odm_train_hopper_short
+      COMMAND odm_trainer train --body hopper --steps 20480 --envs 2 --out ${ODM_HOPPER_OUT})
+    set_tests_properties(example.odm_train_hopper_short PROPERTIES FIXTURES_SETUP odm_hopper_trained
+      PASS_REGULAR_EXPRESSION "body hopper, 2 copies.*done at step 20480: ep_rew_mean [0-9.]+; wrote")
+    add_test(NAME example.odm_eval_hopper
+      COMMAND odm_trainer eval --checkpoint ${ODM_HOPPER_OUT}/checkpoint.safetensors --episodes 5)
+    set_tests_properties(example.odm_eval_hopper PROPERTIES FIXTURES_REQUIRED odm_hopper_trained
+      PASS_REGULAR_EXPRESSION "ppo on hopper, 5 episodes \\(deterministic\\): return [1-9][0-9][0-9]+\\.[0-9]+ \\+- ")
+    add_test(NAME example.odm_eval_hopper_random COMMAND odm_trainer eval --algo random --body hopper --episodes 5)
+    set_tests_properties(example.odm_eval_hopper_random PROPERTIES
+      PASS_REGULAR_EXPRESSION "random on hopper, 5 episodes \\(uniform actions\\): return [0-9]+")
+    add_test(NAME example.odm_rejects_unknown_mujoco_body COMMAND odm_trainer train --body hoper)
+    set_tests_properties(example.odm_rejects_unknown_mujoco_body PROPERTIES
+      PASS_REGULAR_EXPRESSION "unknown body 'hoper' \\(known: reacher2 .*, hopper, .*humanoid_standup; or --unimal <file.xml>\\)")
+    add_test(NAME example.odm_rejects_missing_unimal COMMAND odm_trainer train --unimal nowhere.xml)
+    set_tests_properties(example.odm_rejects_missing_unimal PROPERTIES
+      PASS_REGULAR_EXPRESSION "--unimal: no file 'nowhere.xml'")
+    if(EXISTS "${ODM_SMOKE_UNIMAL}")
+      add_test(NAME example.odm_train_unimal_short
+        COMMAND odm_trainer train --unimal ${ODM_SMOKE_UNIMAL} --steps 4096 --envs 2
+          --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_out)
+      set_tests_properties(example.odm_train_unimal_short PROPERTIES
+        PASS_REGULAR_EXPRESSION "body unimal:.*floor-1409-0-12-01-12-30-07.xml, 2 copies.*done at step 4096")
+    endif()
+  endif()
   add_test(NAME example.odm_interrupt_and_resume
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/interrupt_and_resume.sh $<TARGET_FILE:odm_trainer>
       ${CMAKE_CURRENT_BINARY_DIR}/odm_interrupt_out)

@@ -9,10 +9,14 @@
 // <out>/progress.csv (SB3's column names) every iteration, a checkpoint every --checkpoint-every
 // steps (parameters, Adam state, normaliser statistics, counters, RNG, settings) and at the end,
 // and <out>/learning_curve.svg. Ctrl-C ends the current iteration, saves a checkpoint and exits.
-// Bodies are the pure C++ planar reachers for now; the MuJoCo bodies come with examples/mujoco.
+// Bodies: the pure C++ planar reachers (reacher2 .. reacher8), and, when examples/mujoco is built
+// (ODM_TRAINER_MUJOCO), the Gymnasium v4 MuJoCo bodies by name and Unimal MJCF files (--unimal).
+// The train/eval code is templated on the environment type; with_body() dispatches once on the
+// name, so there are two instantiations (PlanarReacher, MujocoEnv) and no per-step indirection.
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -33,41 +37,81 @@
 #include "odm/rl/mlp_actor_critic.hpp"
 #include "odm/rl/ppo.hpp"
 #include "odm/rl/random_policy.hpp"
+#ifdef ODM_TRAINER_MUJOCO
+#include "odm_mujoco/bodies.hpp"
+#include "odm_mujoco/unimal.hpp"
+#endif
 
 namespace {
 
 using namespace odm;
 using Reacher = env::TimeLimit<env::PlanarReacher>;
-using Vec = env::VectorEnv<Reacher>;
-using ObsNorm = env::NormalizeObservation<Vec>;
-using RewardNorm = env::ScaleReward<ObsNorm>;
 using Policy = rl::MlpActorCritic<float>;
 
 volatile std::sig_atomic_t g_interrupted = 0;
 extern "C" void on_interrupt(int) { g_interrupted = 1; }
 
-// "reacher2" .. "reacher8", with "_passive" for the masked variant (last joint unactuated).
+// A body the trainer can run: the name its checkpoints record, and how to make copy i.
+template <class E>
 struct Body {
   std::string name;
-  env::PlanarReacherConfig config;
-  Index episode_steps = 50;
+  std::function<E(Index)> make;
 };
-Body body_by_name(const std::string& name) {
-  Body b{name, {}, 50};
+
+// "reacher2" .. "reacher8", with "_passive" for the masked variant (last joint unactuated).
+bool reacher_config(const std::string& name, env::PlanarReacherConfig& config) {
   std::string rest = name;
-  if (rest.ends_with("_passive")) b.config.passive_wrist = true, rest.resize(rest.size() - 8);
+  if (rest.ends_with("_passive")) config.passive_wrist = true, rest.resize(rest.size() - 8);
   if (rest.size() == 8 && rest.starts_with("reacher") && rest[7] >= '2' && rest[7] <= '8') {
-    b.config.links = rest[7] - '0';
-    return b;
+    config.links = rest[7] - '0';
+    return true;
   }
-  throw std::invalid_argument("--body: unknown body '" + name +
-                              "' (known: reacher2 .. reacher8, each also as reacherN_passive)");
+  return false;
 }
 
+constexpr const char* kUnimalPrefix = "unimal:";  // body name of a Unimal file: unimal:<path>
+
+std::string known_bodies() {
+  std::string known = "reacher2 .. reacher8, each also as reacherN_passive";
+#ifdef ODM_TRAINER_MUJOCO
+  for (const char* n : mujoco::gym_task_names()) known += std::string(", ") + n;
+  known += "; or --unimal <file.xml>";
+#else
+  known += "; the MuJoCo bodies need the trainer built with examples/mujoco (libmujoco-dev)";
+#endif
+  return known;
+}
+
+// Calls f(Body<E>) with the environment type the name selects; f's result is returned.
+template <class F>
+int with_body(const std::string& name, F&& f) {
+  if (env::PlanarReacherConfig config; reacher_config(name, config))
+    return f(Body<Reacher>{name, [config](Index) { return Reacher(env::PlanarReacher{config}, 50); }});
+  if (name.starts_with(kUnimalPrefix)) {
+    const std::string file = name.substr(std::string(kUnimalPrefix).size());
+#ifdef ODM_TRAINER_MUJOCO
+    if (!std::filesystem::exists(file))
+      throw std::invalid_argument("--unimal: no file '" + file + "'");
+    return f(Body<mujoco::MujocoEnv>{name, mujoco::unimal_env_factory(file)});
+#else
+    throw std::invalid_argument("--unimal " + file + ": this odm was built without MuJoCo");
+#endif
+  }
+#ifdef ODM_TRAINER_MUJOCO
+  for (const char* n : mujoco::gym_task_names())
+    if (name == n) return f(Body<mujoco::MujocoEnv>{name, mujoco::gym_env_factory(name)});
+#endif
+  throw std::invalid_argument("--body: unknown body '" + name + "' (known: " + known_bodies() + ")");
+}
+
+// The vector environment and its normalisers (observation, then reward) for body type E.
+template <class E>
 struct Envs {
-  Envs(const Body& body, Index copies, int threads, const rl::PpoConfig& c)
-      : raw([body](Index) { return Reacher(env::PlanarReacher{body.config}, body.episode_steps); },
-            copies, threads),
+  using Vec = env::VectorEnv<E>;
+  using ObsNorm = env::NormalizeObservation<Vec>;
+  using RewardNorm = env::ScaleReward<ObsNorm>;
+  Envs(const Body<E>& body, Index copies, int threads, const rl::PpoConfig& c)
+      : raw(body.make, copies, threads),
         obs(raw, c.normalization_clip),
         reward(obs, c.gamma, c.normalization_clip) {}
   Vec raw;
@@ -106,8 +150,8 @@ env::RunningMeanStd::State normaliser_state(const io::Metadata& m, const std::st
 
 // Writes to a temporary file and renames it over the old one: a crash mid-write keeps the last
 // good checkpoint.
-template <class Ppo>
-void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Envs& envs,
+template <class Ppo, class E>
+void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Envs<E>& envs,
           const std::string& body, std::uint64_t seed) {
   io::Metadata meta = {{"odm.body", body},
                        {"odm.algo", "ppo"},
@@ -133,7 +177,10 @@ const char* kColumns =
 
 int train(int argc, char** argv) {
   examples::Cli cli(argc, argv, "odm train: train a policy with PPO on a body");
-  const std::string body_name = cli.text("body", "reacher2");
+  const std::string unimal = cli.text("unimal", "");  // a Unimal MJCF file; replaces --body
+  const std::string body_name = unimal.empty() ? cli.text("body", "reacher2") : kUnimalPrefix + unimal;
+  const std::string default_out =
+      "runs/" + (unimal.empty() ? body_name : "unimal-" + std::filesystem::path(unimal).stem().string());
   const std::string algo = cli.text("algo", "ppo");
   const long steps = cli.integer("steps", 200'000, 1, 10'000'000'000L);
   const long seed = cli.integer("seed", 0, 0, 1L << 62);
@@ -141,14 +188,13 @@ int train(int argc, char** argv) {
   const long threads = cli.integer("threads", 2, 1, 256);
   const std::string preset = cli.text("preset", "sb3");
   const std::string config_file = cli.text("config", "");
-  const std::string out_dir = cli.text("out", "runs/" + body_name);
+  const std::string out_dir = cli.text("out", default_out);
   const long every = cli.integer("checkpoint-every", 100'000, 1, 10'000'000'000L);
   const std::string resume = cli.text("resume", "");
   if (!cli.finish()) return 0;
   if (algo != "ppo")
     throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo; "
                                 "'random' has nothing to train, use odm eval --algo random)");
-  const Body body = body_by_name(body_name);
   rl::PpoConfig config = rl::ppo_preset(preset);
   if (!config_file.empty()) config = examples::config_from_file(config_file, config);
 
@@ -163,86 +209,89 @@ int train(int argc, char** argv) {
     config = examples::config_from_text(need(resumed, "odm.config", resume), resume, {});
     config.preset_name = name;
   }
-  std::filesystem::create_directories(out_dir);
-  const std::filesystem::path dir(out_dir), ckpt = dir / "checkpoint.safetensors";
+  return with_body(body_name, [&]<class E>(const Body<E>& body) -> int {
+    Envs<E> envs(body, copies, int(threads), config);  // first: a bad body fails before files appear
+    std::filesystem::create_directories(out_dir);
+    const std::filesystem::path dir(out_dir), ckpt = dir / "checkpoint.safetensors";
 
-  Envs envs(body, copies, int(threads), config);
-  Policy policy(envs.raw.morphology());
-  std::mt19937_64 init{std::uint64_t(seed)};
-  policy.reset(init);
-  auto run = [&](auto& venv) {
-    rl::Ppo ppo(venv, policy, config, std::uint64_t(seed));
-    std::ofstream csv;
-    if (!resume.empty()) {
-      io::load_checkpoint<float>(resume, policy, ppo.optimizer());
-      envs.obs.load_state(normaliser_state(resumed, "odm.obs_norm"));
-      envs.reward.load_state(normaliser_state(resumed, "odm.reward_norm"));
-      ppo.resume_at(std::stol(need(resumed, "odm.iteration", resume)),
-                    std::stol(need(resumed, "odm.timesteps", resume)),
-                    std::stol(need(resumed, "odm.n_updates", resume)));
-      std::istringstream(need(resumed, "odm.rng", resume)) >> ppo.rng();
-      csv.open(dir / "progress.csv", std::ios::app);
-      std::printf("resumed %s at step %ld\n", resume.c_str(), ppo.timesteps());
-    } else {
-      csv.open(dir / "progress.csv");
-      csv << kColumns << "\n";
-    }
-    std::printf("odm train: body %s, %ld copies, preset '%s', seed %ld, %ld steps -> %s\n",
-                body_name.c_str(), copies, config.preset_name.c_str(), seed, steps, out_dir.c_str());
-    std::signal(SIGINT, on_interrupt);
-    const long first = ppo.timesteps();  // 0, or where a resumed run stood
-    io::Progress progress(std::max(steps - first, 1L), "train", 1.0);
-    std::vector<double> xs, ys;
-    long next_checkpoint = (ppo.timesteps() / every + 1) * every;
-    bool interrupted = false;
-    double rollout_seconds = 0, update_seconds = 0;
-    try {
-      ppo.learn(steps, [&](const rl::IterationStats& s) {
-        progress.update(std::min(s.total_timesteps, steps) - first, {{"ep_rew_mean", s.ep_rew_mean}, {"ep_len", s.ep_len_mean}});
-        csv << s.iteration << ',' << s.total_timesteps << ',' << s.fps << ',' << s.time_elapsed << ','
-            << s.ep_rew_mean << ',' << s.ep_len_mean << ',' << s.approx_kl << ',' << s.clip_fraction
-            << ',' << s.clip_range << ',' << s.entropy_loss << ',' << s.explained_variance << ','
-            << s.learning_rate << ',' << s.loss << ',' << s.n_updates << ','
-            << s.policy_gradient_loss << ',' << s.std << ',' << s.value_loss << '\n';
-        csv.flush();
-        rollout_seconds += s.rollout_seconds, update_seconds += s.update_seconds;
-        if (std::isfinite(s.ep_rew_mean)) xs.push_back(double(s.total_timesteps)), ys.push_back(s.ep_rew_mean);
-        if (s.total_timesteps >= next_checkpoint) {
-          save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
-          next_checkpoint = (s.total_timesteps / every + 1) * every;
-        }
-        if (g_interrupted) interrupted = true;
-        return !interrupted;
-      });
-    } catch (const std::exception& e) {  // a fault: keep the last good checkpoint untouched
-      std::fprintf(stderr, "odm train: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
-                   std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
-      return 1;
-    }
-    save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
-    io::SvgPlot plot("PPO on " + body_name + " (preset " + config.preset_name + ")", "steps",
-                     "mean episode return (last 100)");
-    plot.add("ep_rew_mean", xs, ys);
-    plot.save((dir / "learning_curve.svg").string());
-    std::printf("%s at step %ld: ep_rew_mean %.3f; wrote %s, progress.csv, learning_curve.svg\n",
-                interrupted ? "interrupted" : "done", ppo.timesteps(), ppo.stats().ep_rew_mean,
-                ckpt.c_str());
-    std::printf("time: rollouts %.2f s, updates %.2f s\n", rollout_seconds, update_seconds);
-    return interrupted ? 130 : 0;
-  };
-  if (config.normalize_observations && config.normalize_rewards) return run(envs.reward);
-  if (config.normalize_observations) return run(envs.obs);
-  if (config.normalize_rewards)
-    throw std::invalid_argument("reward normalisation without observation normalisation is not "
-                                "offered by this trainer; set both or neither");
-  return run(envs.raw);
+    Policy policy(envs.raw.morphology());
+    std::mt19937_64 init{std::uint64_t(seed)};
+    policy.reset(init);
+    auto run = [&](auto& venv) {
+      rl::Ppo ppo(venv, policy, config, std::uint64_t(seed));
+      std::ofstream csv;
+      if (!resume.empty()) {
+        io::load_checkpoint<float>(resume, policy, ppo.optimizer());
+        envs.obs.load_state(normaliser_state(resumed, "odm.obs_norm"));
+        envs.reward.load_state(normaliser_state(resumed, "odm.reward_norm"));
+        ppo.resume_at(std::stol(need(resumed, "odm.iteration", resume)),
+                      std::stol(need(resumed, "odm.timesteps", resume)),
+                      std::stol(need(resumed, "odm.n_updates", resume)));
+        std::istringstream(need(resumed, "odm.rng", resume)) >> ppo.rng();
+        csv.open(dir / "progress.csv", std::ios::app);
+        std::printf("resumed %s at step %ld\n", resume.c_str(), ppo.timesteps());
+      } else {
+        csv.open(dir / "progress.csv");
+        csv << kColumns << "\n";
+      }
+      std::printf("odm train: body %s, %ld copies, preset '%s', seed %ld, %ld steps -> %s\n",
+                  body_name.c_str(), copies, config.preset_name.c_str(), seed, steps, out_dir.c_str());
+      std::signal(SIGINT, on_interrupt);
+      const long first = ppo.timesteps();  // 0, or where a resumed run stood
+      io::Progress progress(std::max(steps - first, 1L), "train", 1.0);
+      std::vector<double> xs, ys;
+      long next_checkpoint = (ppo.timesteps() / every + 1) * every;
+      bool interrupted = false;
+      double rollout_seconds = 0, update_seconds = 0;
+      try {
+        ppo.learn(steps, [&](const rl::IterationStats& s) {
+          progress.update(std::min(s.total_timesteps, steps) - first, {{"ep_rew_mean", s.ep_rew_mean}, {"ep_len", s.ep_len_mean}});
+          csv << s.iteration << ',' << s.total_timesteps << ',' << s.fps << ',' << s.time_elapsed << ','
+              << s.ep_rew_mean << ',' << s.ep_len_mean << ',' << s.approx_kl << ',' << s.clip_fraction
+              << ',' << s.clip_range << ',' << s.entropy_loss << ',' << s.explained_variance << ','
+              << s.learning_rate << ',' << s.loss << ',' << s.n_updates << ','
+              << s.policy_gradient_loss << ',' << s.std << ',' << s.value_loss << '\n';
+          csv.flush();
+          rollout_seconds += s.rollout_seconds, update_seconds += s.update_seconds;
+          if (std::isfinite(s.ep_rew_mean)) xs.push_back(double(s.total_timesteps)), ys.push_back(s.ep_rew_mean);
+          if (s.total_timesteps >= next_checkpoint) {
+            save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
+            next_checkpoint = (s.total_timesteps / every + 1) * every;
+          }
+          if (g_interrupted) interrupted = true;
+          return !interrupted;
+        });
+      } catch (const std::exception& e) {  // a fault: keep the last good checkpoint untouched
+        std::fprintf(stderr, "odm train: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
+                     std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+        return 1;
+      }
+      save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
+      io::SvgPlot plot("PPO on " + body_name + " (preset " + config.preset_name + ")", "steps",
+                       "mean episode return (last 100)");
+      plot.add("ep_rew_mean", xs, ys);
+      plot.save((dir / "learning_curve.svg").string());
+      std::printf("%s at step %ld: ep_rew_mean %.3f; wrote %s, progress.csv, learning_curve.svg\n",
+                  interrupted ? "interrupted" : "done", ppo.timesteps(), ppo.stats().ep_rew_mean,
+                  ckpt.c_str());
+      std::printf("time: rollouts %.2f s, updates %.2f s\n", rollout_seconds, update_seconds);
+      return interrupted ? 130 : 0;
+    };
+    if (config.normalize_observations && config.normalize_rewards) return run(envs.reward);
+    if (config.normalize_observations) return run(envs.obs);
+    if (config.normalize_rewards)
+      throw std::invalid_argument("reward normalisation without observation normalisation is not "
+                                  "offered by this trainer; set both or neither");
+    return run(envs.raw);
+  });
 }
 
 int evaluate(int argc, char** argv) {
   examples::Cli cli(argc, argv, "odm eval: run a trained policy (or the Random baseline) for N episodes");
   const std::string checkpoint = cli.text("checkpoint", "");
   const std::string algo = cli.text("algo", "ppo");
-  std::string body_name = cli.text("body", "");
+  const std::string unimal = cli.text("unimal", "");  // a Unimal MJCF file; replaces --body
+  std::string body_name = unimal.empty() ? cli.text("body", "") : kUnimalPrefix + unimal;
   const long episodes = cli.integer("episodes", 20, 1, 1'000'000);
   const long seed = cli.integer("seed", 12345, 0, 1L << 62);
   const long copies = cli.integer("envs", 4, 1, 4096);
@@ -251,10 +300,12 @@ int evaluate(int argc, char** argv) {
   rl::EvaluationResult r;
   if (algo == "random") {
     if (body_name.empty()) throw std::invalid_argument("--algo random needs --body");
-    const Body body = body_by_name(body_name);
-    Envs envs(body, copies, 2, rl::PpoConfig::sb3());
-    rl::RandomPolicy random(envs.raw.morphology());
-    r = rl::evaluate(envs.raw, random, episodes, std::uint64_t(seed), false);
+    with_body(body_name, [&]<class E>(const Body<E>& body) {
+      Envs<E> envs(body, copies, 2, rl::PpoConfig::sb3());
+      rl::RandomPolicy random(envs.raw.morphology());
+      r = rl::evaluate(envs.raw, random, episodes, std::uint64_t(seed), false);
+      return 0;
+    });
   } else if (algo == "ppo") {
     if (checkpoint.empty()) throw std::invalid_argument("--checkpoint: needed to evaluate a PPO policy");
     if (!std::filesystem::exists(checkpoint))
@@ -266,17 +317,20 @@ int evaluate(int argc, char** argv) {
                                   body_name + "'");
     body_name = trained;
     const rl::PpoConfig config = examples::config_from_text(need(meta, "odm.config", checkpoint), checkpoint, {});
-    Envs envs(body_by_name(body_name), copies, 2, config);
-    Policy policy(envs.raw.morphology());
-    io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
-    rl::GaussianActor<Policy> actor(policy, copies);
-    if (config.normalize_observations) {
-      envs.obs.load_state(normaliser_state(meta, "odm.obs_norm"));
-      envs.obs.set_training(false);
-      r = rl::evaluate(envs.obs, actor, episodes, std::uint64_t(seed), stochastic == 0);
-    } else {
-      r = rl::evaluate(envs.raw, actor, episodes, std::uint64_t(seed), stochastic == 0);
-    }
+    with_body(body_name, [&]<class E>(const Body<E>& body) {
+      Envs<E> envs(body, copies, 2, config);
+      Policy policy(envs.raw.morphology());
+      io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
+      rl::GaussianActor<Policy> actor(policy, copies);
+      if (config.normalize_observations) {
+        envs.obs.load_state(normaliser_state(meta, "odm.obs_norm"));
+        envs.obs.set_training(false);
+        r = rl::evaluate(envs.obs, actor, episodes, std::uint64_t(seed), stochastic == 0);
+      } else {
+        r = rl::evaluate(envs.raw, actor, episodes, std::uint64_t(seed), stochastic == 0);
+      }
+      return 0;
+    });
   } else {
     throw std::invalid_argument("--algo: unknown algorithm '" + algo + "' (known: ppo, random)");
   }
