@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Results (issue 5, item 5): PPO-MLP for 1M environment steps on the MuJoCo bodies, seed 0, then
+# 100 deterministic evaluation episodes; writes docs/results/<body>.{summary,svg} and rebuilds the
+# table in docs/results.md (scripts/results_table.py) beside rl-baselines3-zoo's and CleanRL's
+# figures. Settings per body: scripts/results/<body>.cfg (each file says where it comes from).
+#
+#   scripts/results.sh                      hopper walker2d halfcheetah ant swimmer, in that order
+#   scripts/results.sh hopper swimmer       only these
+#   STEPS=300000 scripts/results.sh hopper  a shorter run (the table then says so)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+STEPS=${STEPS:-1000000}
+SEED=${SEED:-0}
+RUNS=${RUNS:-runs/results}
+bodies=("$@")
+[ ${#bodies[@]} -eq 0 ] && bodies=(hopper walker2d halfcheetah ant swimmer)
+
+cmake --preset release >/dev/null
+cmake --build build/release --target odm_trainer -j"$(nproc)"
+odm=build/release/examples/odm
+mkdir -p docs/results "$RUNS"
+
+for body in "${bodies[@]}"; do
+  cfg=scripts/results/$body.cfg
+  [ -f "$cfg" ] || { echo "results.sh: no settings file $cfg" >&2; exit 2; }
+  out=$RUNS/$body
+  rm -rf "$out"
+  echo "== $body: $STEPS steps, seed $SEED, $cfg"
+  load=$(cut -d" " -f1-3 /proc/loadavg)  # other work on the shared machine slows a run
+  start=$(date +%s.%N)
+  "$odm" train --body "$body" --steps "$STEPS" --seed "$SEED" --envs 2 --threads 2 \
+    --config "$cfg" --checkpoint-every 250000 --out "$out" | tee "$out.train.log"
+  wall=$(echo "$(date +%s.%N) - $start" | bc)
+  "$odm" eval --checkpoint "$out/checkpoint.safetensors" --episodes 100 --seed 12345 | tee "$out.eval.log"
+  # progress.csv's last row: time/total_timesteps (2), time/fps (3), time/time_elapsed (4)
+  last=$(tail -n 1 "$out/progress.csv")
+  split=$(grep -o 'rollouts [0-9.]* s, updates [0-9.]* s' "$out.train.log" | tail -n 1)
+  ev=$(grep -o 'return [-0-9.]* +- [0-9.]*, length [0-9.]* +- [0-9.]*' "$out.eval.log")
+  {
+    echo "body=$body"
+    echo "config=$cfg"
+    echo "seed=$SEED"
+    echo "steps=$(echo "$last" | cut -d, -f2)"
+    echo "fps=$(echo "$last" | cut -d, -f3)"
+    echo "train_seconds=$(echo "$last" | cut -d, -f4)"
+    echo "wall_seconds=$wall"
+    echo "rollout_seconds=$(echo "$split" | awk '{print $2}')"
+    echo "update_seconds=$(echo "$split" | awk '{print $5}')"
+    echo "eval_return_mean=$(echo "$ev" | awk '{print $2}')"
+    echo "eval_return_std=$(echo "$ev" | awk '{print $4}')"
+    echo "eval_length_mean=$(echo "$ev" | awk '{print $6}')"
+    echo "eval_length_std=$(echo "$ev" | awk '{print $8}')"
+    echo "date=$(date -u +%Y-%m-%dT%H:%MZ)"
+    echo "load_before=$load"
+  } > "docs/results/$body.summary"
+  cp "$out/learning_curve.svg" "docs/results/$body.svg"
+done
+python3 scripts/results_table.py docs/results docs/results.md
+echo "wrote docs/results.md"
