@@ -6,6 +6,7 @@
 #
 #   scripts/results.sh                      hopper walker2d halfcheetah ant swimmer, in that order
 #   scripts/results.sh hopper swimmer       only these
+#   scripts/results.sh walker2d-sb3         another setting of a body: scripts/results/walker2d-sb3.cfg
 #   STEPS=300000 scripts/results.sh hopper  a shorter run (the table then says so)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,12 +21,13 @@ cmake --build build/release --target odm_trainer -j"$(nproc)"
 odm=build/release/examples/odm
 mkdir -p docs/results "$RUNS"
 
-for body in "${bodies[@]}"; do
-  cfg=scripts/results/$body.cfg
+for run in "${bodies[@]}"; do
+  body=${run%%-*}  # "walker2d-sb3": body walker2d, settings walker2d-sb3.cfg
+  cfg=scripts/results/$run.cfg
   [ -f "$cfg" ] || { echo "results.sh: no settings file $cfg" >&2; exit 2; }
-  out=$RUNS/$body
+  out=$RUNS/$run
   rm -rf "$out"
-  echo "== $body: $STEPS steps, seed $SEED, $cfg"
+  echo "== $run: $STEPS steps, seed $SEED, $cfg"
   load=$(cut -d" " -f1-3 /proc/loadavg)  # other work on the shared machine slows a run
   start=$(date +%s.%N)
   "$odm" train --body "$body" --steps "$STEPS" --seed "$SEED" --envs 2 --threads 2 \
@@ -38,6 +40,7 @@ for body in "${bodies[@]}"; do
   ev=$(grep -o 'return [-0-9.]* +- [0-9.]*, length [0-9.]* +- [0-9.]*' "$out.eval.log")
   {
     echo "body=$body"
+    echo "run=$run"
     echo "config=$cfg"
     echo "seed=$SEED"
     echo "steps=$(echo "$last" | cut -d, -f2)"
@@ -47,13 +50,13 @@ for body in "${bodies[@]}"; do
     echo "rollout_seconds=$(echo "$split" | awk '{print $2}')"
     echo "update_seconds=$(echo "$split" | awk '{print $5}')"
     echo "eval_return_mean=$(echo "$ev" | awk '{print $2}')"
-    echo "eval_return_std=$(echo "$ev" | awk '{print $4}')"
+    echo "eval_return_std=$(echo "$ev" | awk '{print $4}' | tr -d ,)"
     echo "eval_length_mean=$(echo "$ev" | awk '{print $6}')"
     echo "eval_length_std=$(echo "$ev" | awk '{print $8}')"
     echo "date=$(date -u +%Y-%m-%dT%H:%MZ)"
     echo "load_before=$load"
-  } > "docs/results/$body.summary"
-  cp "$out/learning_curve.svg" "docs/results/$body.svg"
+  } > "docs/results/$run.summary"
+  cp "$out/learning_curve.svg" "docs/results/$run.svg"
 done
 python3 scripts/results_table.py docs/results docs/results.md
 echo "wrote docs/results.md"

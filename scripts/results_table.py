@@ -20,18 +20,26 @@ def read_summary(path):
         for line in f:
             if "=" in line:
                 k, v = line.rstrip("\n").split("=", 1)
-                out[k] = v
+                out[k] = v.rstrip(",")  # a number cut from "x +- y, length ..." may keep its comma
     return out
 
 
 def main(folder, md):
     rows, details = [], []
+    # <body>.summary is a body's main run; <body>-<variant>.summary another setting of it (listed
+    # too, never instead).
+    runs = []
     for b in BODIES:
-        path = os.path.join(folder, b + ".summary")
+        runs.append((b, b))
+        variants = sorted(f[:-len(".summary")] for f in os.listdir(folder)
+                          if f.startswith(b + "-") and f.endswith(".summary"))
+        runs += [(b, v) for v in variants]
+    for b, name in runs:
+        path = os.path.join(folder, name + ".summary")
         zoo, clean = ZOO[b], CLEANRL.get(b)
         clean_text = str(clean) if clean is not None else "-"
         if not os.path.exists(path):
-            rows.append(f"| {b} | not run | {zoo} | {clean_text} | {TARGET[b]} | not run | - | - |")
+            rows.append(f"| {name} | not run | {zoo} | {clean_text} | {TARGET[b]} | not run | - | - |")
             continue
         s = read_summary(path)
         mean, std = float(s["eval_return_mean"]), float(s["eval_return_std"])
@@ -40,14 +48,14 @@ def main(folder, md):
         if steps < 1_000_000:
             met += f" (only {steps} steps)"
         wall = float(s["wall_seconds"])
-        rows.append(f"| {b} | {mean:.0f} +- {std:.0f} | {zoo} | {clean_text} | {TARGET[b]} | {met} "
+        rows.append(f"| {name} | {mean:.0f} +- {std:.0f} | {zoo} | {clean_text} | {TARGET[b]} | {met} "
                     f"| {float(s['fps']):.0f} | {wall:.0f} s |")
         details.append(
-            f"- {b}: {steps} steps, seed {s['seed']}, settings `{s['config']}`; episode length "
+            f"- {name}: {steps} steps, seed {s['seed']}, settings `{s['config']}`; episode length "
             f"{float(s['eval_length_mean']):.0f} +- {float(s['eval_length_std']):.0f}; training "
             f"{float(s['train_seconds']):.1f} s (rollouts {s['rollout_seconds']} s, updates "
             f"{s['update_seconds']} s), load average before the run {s['load_before']}, "
-            f"{s['date']}; learning curve [results/{b}.svg](results/{b}.svg)")
+            f"{s['date']}; learning curve [results/{name}.svg](results/{name}.svg)")
     text = f"""# Results: PPO-MLP at 1M environment steps
 
 Produced by `scripts/results.sh` (train 1M steps with `odm train --envs 2 --threads 2 --config
