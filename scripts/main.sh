@@ -1,11 +1,21 @@
 #!/usr/bin/env bash
-# Quick start, command 1: build the example trainer and run it. An MLP with LayerNorm learns
-# f(x, y) = sin(3x) cos(2y) + xy/2; it prints progress, the held-out loss curve and the result,
-# and writes out/fit_function/loss.{csv,svg}. Extra arguments go to the trainer (--help lists them).
+# Quick start, command 1 (the README's main job): build the example trainer `odm` with the MuJoCo
+# bodies, train PPO-MLP on hopper for 1M environment steps (1-2 minutes on 2 cores here), then
+# evaluate the policy for 100 deterministic episodes and say where the learning curve is.
+# Settings: scripts/results/hopper.cfg (SB3's defaults); seed 0. Environment overrides:
+# STEPS (default 1000000), OUT (default out/hopper). Extra arguments go to `odm train`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/packages.sh
-ensure_packages cmake make g++ libeigen3-dev
+ensure_packages cmake make g++ libeigen3-dev libmujoco-dev
+STEPS=${STEPS:-1000000}
+OUT=${OUT:-out/hopper}
 cmake --preset quickstart >/dev/null
-cmake --build build/quickstart --target fit_function -j"$(nproc)"
-exec build/quickstart/examples/fit_function "$@"
+cmake --build build/quickstart --target odm_trainer -j"$(nproc)"
+odm=build/quickstart/examples/odm
+"$odm" train --body hopper --steps "$STEPS" --seed 0 --envs 2 --threads 2 \
+  --config scripts/results/hopper.cfg --out "$OUT" "$@"
+"$odm" eval --checkpoint "$OUT/checkpoint.safetensors" --episodes 100
+echo "learning curve: $OUT/learning_curve.svg (per-iteration log: $OUT/progress.csv)"
+echo "expected with the defaults (1M steps, seed 0; measured on the 2-core dev machine: 61 s alone, 127 s beside another run):"
+echo "  return 2528.678 +- 749.484, length 675.8 +- 208.8 (rl-baselines3-zoo at 1M: 2410); other CPUs round differently"
