@@ -56,6 +56,14 @@ def main(folder, md):
             f"{float(s['train_seconds']):.1f} s (rollouts {s['rollout_seconds']} s, updates "
             f"{s['update_seconds']} s), load average before the run {s['load_before']}, "
             f"{s['date']}; learning curve [results/{name}.svg](results/{name}.svg)")
+    throughput = "hopper not run"
+    hopper = os.path.join(folder, "hopper.summary")
+    if os.path.exists(hopper):
+        h = read_summary(hopper)
+        t = float(h["train_seconds"])
+        throughput = (f"hopper: {int(h['steps'])} steps in {t:.1f} s, updates included "
+                      f"({float(h['fps']):.0f} steps/s; rollouts {h['rollout_seconds']} s, updates "
+                      f"{h['update_seconds']} s): {'met' if t < 180 else 'not met'}")
     text = f"""# Results: PPO-MLP at 1M environment steps
 
 Produced by `scripts/results.sh` (train 1M steps with `odm train --envs 2 --threads 2 --config
@@ -68,6 +76,14 @@ walker2d, at least CleanRL's (zoo's where CleanRL has none) on the others.
 
 Steps/s is environment steps per second over the whole run, updates included (2-core shared
 machine; other engineers' builds ran at the same time, see the load averages below).
+
+A row `<body>-<variant>` is a second setting of that body (`scripts/results/<body>-<variant>.cfg`),
+shown beside the main row, never instead of it. One seed each: the spread between seeds of PPO
+on these bodies is large (zoo and CleanRL average several), so a single met/not met is weak
+evidence either way.
+
+Throughput target, 1M hopper steps in under 3 minutes on 2 cores: {throughput}. CleanRL takes
+about 25 minutes per 1M steps on a CPU (FACTS.md). Where the time goes: docs/design/0035.
 
 | body | odm PPO-MLP (100 episodes, mean +- std) | zoo | CleanRL | target | reached? | steps/s | wall |
 |---|---|---|---|---|---|---|---|
