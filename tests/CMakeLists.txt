@@ -219,6 +219,11 @@ if(TARGET odm_trainer)
       COMMAND odm_trainer eval --checkpoint ${ODM_HOPPER_OUT}/checkpoint.safetensors --episodes 5)
     set_tests_properties(example.odm_eval_hopper PROPERTIES FIXTURES_REQUIRED odm_hopper_trained
       PASS_REGULAR_EXPRESSION "ppo on hopper, 5 episodes \\(deterministic\\): return [1-9][0-9][0-9]+\\.[0-9]+ \\+- ")
+    add_test(NAME example.odm_resume_hopper
+      COMMAND odm_trainer train --body hopper --resume ${ODM_HOPPER_OUT}/checkpoint.safetensors
+        --steps 24576 --envs 2 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_hopper_resumed)
+    set_tests_properties(example.odm_resume_hopper PROPERTIES FIXTURES_REQUIRED odm_hopper_trained
+      PASS_REGULAR_EXPRESSION "resumed .*odm_hopper_out/checkpoint.safetensors at step 20480.*done at step 24576")
     add_test(NAME example.odm_eval_hopper_random COMMAND odm_trainer eval --algo random --body hopper --episodes 5)
     set_tests_properties(example.odm_eval_hopper_random PROPERTIES
       PASS_REGULAR_EXPRESSION "random on hopper, 5 episodes \\(uniform actions\\): return [0-9]+")
