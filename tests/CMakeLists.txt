@@ -233,6 +233,9 @@ if(TARGET odm_trainer)
     add_test(NAME example.odm_rejects_missing_unimal COMMAND odm_trainer train --unimal nowhere.xml)
     set_tests_properties(example.odm_rejects_missing_unimal PROPERTIES
       PASS_REGULAR_EXPRESSION "--unimal: no file 'nowhere.xml'")
+    add_test(NAME example.odm_rejects_body_and_unimal COMMAND odm_trainer train --body hopper --unimal x.xml)
+    set_tests_properties(example.odm_rejects_body_and_unimal PROPERTIES
+      PASS_REGULAR_EXPRESSION "give --body or --unimal, not both")
     if(EXISTS "${ODM_SMOKE_UNIMAL}")
       add_test(NAME example.odm_train_unimal_short
         COMMAND odm_trainer train --unimal ${ODM_SMOKE_UNIMAL} --steps 4096 --envs 2

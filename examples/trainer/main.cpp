@@ -4,6 +4,8 @@
 //   odm train ... --resume runs/r2/checkpoint.safetensors      (continue a run)
 //   odm eval  --checkpoint runs/r2/checkpoint.safetensors --episodes 20 [--stochastic 1]
 //   odm eval  --body reacher2 --algo random --episodes 20       (the Random baseline)
+//   odm train --body hopper --config scripts/results/hopper.cfg --steps 1000000 --envs 2
+//   odm train --unimal path/to/unimal.xml --steps 1000000       (MuJoCo builds only)
 //
 // While training it prints one progress line (steps, steps/s, ETA, recent mean return), writes
 // <out>/progress.csv (SB3's column names) every iteration, a checkpoint every --checkpoint-every
@@ -176,9 +178,14 @@ const char* kColumns =
     "train/n_updates,train/policy_gradient_loss,train/std,train/value_loss";
 
 int train(int argc, char** argv) {
-  examples::Cli cli(argc, argv, "odm train: train a policy with PPO on a body");
-  const std::string unimal = cli.text("unimal", "");  // a Unimal MJCF file; replaces --body
-  const std::string body_name = unimal.empty() ? cli.text("body", "reacher2") : kUnimalPrefix + unimal;
+  examples::Cli cli(argc, argv, "odm train: train a policy with PPO on a body\n  --body (default reacher2): " +
+                                    known_bodies());
+  const std::string body_flag = cli.text("body", "");  // empty: reacher2, unless --unimal
+  const std::string unimal = cli.text("unimal", "");    // a Unimal MJCF file instead of --body
+  if (!unimal.empty() && !body_flag.empty())
+    throw std::invalid_argument("give --body or --unimal, not both");
+  const std::string body_name =
+      !unimal.empty() ? kUnimalPrefix + unimal : body_flag.empty() ? "reacher2" : body_flag;
   const std::string default_out =
       "runs/" + (unimal.empty() ? body_name : "unimal-" + std::filesystem::path(unimal).stem().string());
   const std::string algo = cli.text("algo", "ppo");
@@ -290,8 +297,11 @@ int evaluate(int argc, char** argv) {
   examples::Cli cli(argc, argv, "odm eval: run a trained policy (or the Random baseline) for N episodes");
   const std::string checkpoint = cli.text("checkpoint", "");
   const std::string algo = cli.text("algo", "ppo");
-  const std::string unimal = cli.text("unimal", "");  // a Unimal MJCF file; replaces --body
-  std::string body_name = unimal.empty() ? cli.text("body", "") : kUnimalPrefix + unimal;
+  const std::string body_flag = cli.text("body", "");
+  const std::string unimal = cli.text("unimal", "");  // a Unimal MJCF file instead of --body
+  if (!unimal.empty() && !body_flag.empty())
+    throw std::invalid_argument("give --body or --unimal, not both");
+  std::string body_name = unimal.empty() ? body_flag : kUnimalPrefix + unimal;
   const long episodes = cli.integer("episodes", 20, 1, 1'000'000);
   const long seed = cli.integer("seed", 12345, 0, 1L << 62);
   const long copies = cli.integer("envs", 4, 1, 4096);
