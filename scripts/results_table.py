@@ -78,7 +78,8 @@ Steps/s is environment steps per second over the whole run, updates included (2-
 machine; other engineers' builds ran at the same time, see the load averages below).
 
 A row `<body>-<variant>` is a second setting of that body (`scripts/results/<body>-<variant>.cfg`),
-shown beside the main row, never instead of it. One seed each: the spread between seeds of PPO
+shown beside the main row, never instead of it (`scripts/results.sh walker2d-sb3 ant-cleanrl
+swimmer-cleanrl` reruns them). One seed each: the spread between seeds of PPO
 on these bodies is large (zoo and CleanRL average several), so a single met/not met is weak
 evidence either way.
 
