@@ -7,15 +7,15 @@ Writes tests/golden/adam.txt (format as tests/golden/losses.txt). Regenerate wit
 import pathlib
 import torch
 
+from golden_text import entry
+
 torch.manual_seed(7)
 torch.set_default_dtype(torch.float64)
 out = []
 
 
 def put(name, t):
-    t = t.detach().reshape(t.shape[0] if t.dim() else 1, -1)
-    out.append(f"{name} {t.shape[0]} {t.shape[1]}")
-    out.append(" ".join(repr(float(v)) for v in t.reshape(-1)))
+    out.extend(entry(name, t))
 
 
 w = torch.randn(3, 2, requires_grad=True)

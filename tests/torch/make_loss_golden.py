@@ -10,6 +10,8 @@ inputs from the same file, so both sides see identical numbers. Regenerate with
 import pathlib
 import torch
 
+from golden_text import entry
+
 torch.manual_seed(20261212)
 torch.set_default_dtype(torch.float64)
 N, A = 5, 4
@@ -17,13 +19,7 @@ out = []
 
 
 def put(name, t):
-    t = t.detach()
-    if t.dim() == 0:
-        t = t.reshape(1, 1)
-    if t.dim() == 1:
-        t = t.reshape(-1, 1)
-    out.append(f"{name} {t.shape[0]} {t.shape[1]}")
-    out.append(" ".join(repr(float(v)) for v in t.reshape(-1)))
+    out.extend(entry(name, t))
 
 
 def leaf(name, t):

@@ -10,6 +10,8 @@ import pathlib
 import warnings
 import torch
 
+from golden_text import entry
+
 warnings.filterwarnings("ignore", category=UserWarning)  # SequentialLR's deprecation note
 
 torch.manual_seed(11)
@@ -19,10 +21,7 @@ out = []
 
 
 def put(name, t):
-    t = torch.as_tensor(t).detach()
-    t = t.reshape(t.shape[0] if t.dim() else 1, -1)
-    out.append(f"{name} {t.shape[0]} {t.shape[1]}")
-    out.append(" ".join(repr(float(v)) for v in t.reshape(-1)))
+    out.extend(entry(name, t))
 
 
 w0, b0 = torch.randn(4, 3), torch.randn(3)

@@ -15,6 +15,8 @@ Regenerate with /usr/bin/python3 tests/torch/make_ppo_loss_golden.py
 import pathlib
 import torch
 
+from golden_text import entry
+
 torch.manual_seed(20261213)
 torch.set_default_dtype(torch.float64)
 B, A = 7, 3
@@ -22,13 +24,7 @@ out = []
 
 
 def put(name, t):
-    t = t.detach()
-    if t.dim() == 0:
-        t = t.reshape(1, 1)
-    if t.dim() == 1:
-        t = t.reshape(-1, 1)
-    out.append(f"{name} {t.shape[0]} {t.shape[1]}")
-    out.append(" ".join(repr(float(v)) for v in t.reshape(-1)))
+    out.extend(entry(name, t))
 
 
 mean0 = torch.randn(B, A)
