@@ -36,25 +36,30 @@ odm_test(io_safetensors_fuzz_test)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
-set(ODM_COMPILE_FAIL_CASES
+# odm_compile_fail(<prefix> <source> "<case>|<message regex>" ...): test compile_fail.<prefix>case<N>
+# compiles <source> with -DODM_CASE=N and must fail with that message; <prefix>control (case 0)
+# must compile.
+function(odm_compile_fail prefix source)
+  set(compile ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -I${PROJECT_SOURCE_DIR}/include
+      -isystem ${ODM_EIGEN_INCLUDE})
+  foreach(entry IN LISTS ARGN)
+    string(REPLACE "|" ";" parts "${entry}")
+    list(GET parts 0 case)
+    list(GET parts 1 message)
+    add_test(NAME compile_fail.${prefix}case${case}
+      COMMAND ${compile} -DODM_CASE=${case} ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/${source})
+    set_tests_properties(compile_fail.${prefix}case${case} PROPERTIES
+      PASS_REGULAR_EXPRESSION "${message}")
+  endforeach()
+  add_test(NAME compile_fail.${prefix}control
+    COMMAND ${compile} -DODM_CASE=0 ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/${source})
+endfunction()
+
+odm_compile_fail("" static_shapes.cpp
   "1|elementwise operands have different compile-time shapes"
   "2|odm::ad::matmul: inner dimensions differ"
   "3|a temporary Param would die before the graph that uses it"
   "4|gain and bias must have the input's columns")
-foreach(entry IN LISTS ODM_COMPILE_FAIL_CASES)
-  string(REPLACE "|" ";" parts "${entry}")
-  list(GET parts 0 case)
-  list(GET parts 1 message)
-  add_test(NAME compile_fail.case${case}
-    COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=${case}
-      -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
-      ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/static_shapes.cpp)
-  set_tests_properties(compile_fail.case${case} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
-endforeach()
-add_test(NAME compile_fail.control
-  COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=0
-    -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
-    ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/static_shapes.cpp)
 
 # A host project builds against odm through find_package and through add_subdirectory.
 add_test(NAME consumer.find_package_and_add_subdirectory
@@ -101,26 +106,11 @@ foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_nor
 endforeach()
 
 # A type that misses part of the Environment concept is told which part.
-set(ODM_ENV_COMPILE_FAIL_CASES
+odm_compile_fail(environment_ environment_concept.cpp
   "1|odm::env::Environment: needs `const Step& step\\(std::span<const double> action\\)`"
   "2|odm::env::Environment: needs `const Morphology& morphology\\(\\) const`"
   "3|odm::env::Environment: needs `const Step& step\\(std::span<const double> action\\)`"
   "4|e\\.step\\(action\\)[^ ]* is invalid")
-foreach(entry IN LISTS ODM_ENV_COMPILE_FAIL_CASES)
-  string(REPLACE "|" ";" parts "${entry}")
-  list(GET parts 0 case)
-  list(GET parts 1 message)
-  add_test(NAME compile_fail.environment_case${case}
-    COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=${case}
-      -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
-      ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/environment_concept.cpp)
-  set_tests_properties(compile_fail.environment_case${case} PROPERTIES
-    PASS_REGULAR_EXPRESSION "${message}")
-endforeach()
-add_test(NAME compile_fail.environment_control
-  COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only -DODM_CASE=0
-    -I${PROJECT_SOURCE_DIR}/include -isystem ${ODM_EIGEN_INCLUDE}
-    ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/environment_concept.cpp)
 
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
