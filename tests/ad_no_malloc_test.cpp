@@ -95,6 +95,20 @@ struct Window {
   }
 };
 
+// Runs step() `steps` times inside a Window and expects no allocation seen by either counter.
+template <class Step>
+void expect_no_allocation(Step&& step, int steps) {
+  long allocations = 0, refusals = 0;
+  {
+    Window w;
+    for (int i = 0; i < steps; ++i) step();
+    allocations = g_allocations;
+    refusals = g_eigen_refusals;
+  }
+  EXPECT_EQ(allocations, 0);
+  EXPECT_EQ(refusals, 0);
+}
+
 TEST(NoMalloc, TheCountersSeeAllocations) {
   // Without this the other tests could pass by counting nothing.
   long counted = 0, refused = 0;
@@ -140,15 +154,7 @@ void mlp_steady_state() {
   };
   step();  // warm-up: the GEMM pack buffer of this thread is created here
   const S first = loss.value()(0, 0);
-  long allocations = 0, refusals = 0;
-  {
-    Window w;
-    for (int i = 0; i < 20; ++i) step();
-    allocations = g_allocations;
-    refusals = g_eigen_refusals;
-  }
-  EXPECT_EQ(allocations, 0);
-  EXPECT_EQ(refusals, 0);
+  expect_no_allocation(step, 20);
   EXPECT_LT(loss.value()(0, 0), first);  // the steps did real work
 }
 
@@ -190,15 +196,7 @@ TEST(NoMalloc, EveryOpInSteadyState) {
     g.backward(loss);
   };
   step();
-  long allocations = 0, refusals = 0;
-  {
-    Window wdw;
-    for (int i = 0; i < 5; ++i) step();
-    allocations = g_allocations;
-    refusals = g_eigen_refusals;
-  }
-  EXPECT_EQ(allocations, 0);
-  EXPECT_EQ(refusals, 0);
+  expect_no_allocation(step, 5);
   EXPECT_TRUE(table.grad().allFinite());
   EXPECT_TRUE(std::isfinite(loss.value()(0, 0)));
 }
@@ -229,15 +227,7 @@ TEST(NoMalloc, TransformerStackWithEmbeddingsAndMasks) {
           0.01f * Eigen::Map<const Eigen::ArrayXf>(p.slot->grad, p.size());
   };
   step();
-  long allocations = 0, refusals = 0;
-  {
-    Window wdw;
-    for (int i = 0; i < 5; ++i) step();
-    allocations = g_allocations;
-    refusals = g_eigen_refusals;
-  }
-  EXPECT_EQ(allocations, 0);
-  EXPECT_EQ(refusals, 0);
+  expect_no_allocation(step, 5);
   EXPECT_TRUE(std::isfinite(loss.value()(0, 0)));
 }
 
