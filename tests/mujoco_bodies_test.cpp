@@ -29,9 +29,17 @@ const Row kPaperTable[] = {
     {"humanoid", 9, 6, 3, 342, 20, 10, 376, 17},
     {"humanoid_standup", 9, 6, 3, 342, 20, 10, 376, 17},
 };
+// Ant-v4's default observation (use_contact_forces=False): the root state only, 11 + 16 = 27.
+const Row kAntWithoutContactForces = {"ant_no_contact_forces", 8, 2, 1, 11, 0, 0, 27, 8};
+
+std::vector<Row> all_tasks() {
+  std::vector<Row> rows(std::begin(kPaperTable), std::end(kPaperTable));
+  rows.push_back(kAntWithoutContactForces);
+  return rows;
+}
 
 TEST(MujocoBodies, EveryRowOfThePaperTable) {
-  for (const Row& r : kPaperTable) {
+  for (const Row& r : all_tasks()) {
     SCOPED_TRACE(r.task);
     MujocoEnv env = make_gym_env(r.task);
     const auto& mo = env.morphology();
@@ -70,6 +78,8 @@ std::vector<double> gymnasium_observation(const std::string& task, const mjModel
     range(d->qpos, 1, m->nq), range(d->qvel, 0, m->nv);
   } else if (task == "ant") {
     range(d->qpos, 2, m->nq), range(d->qvel, 0, m->nv), range(d->cfrc_ext, 0, 6 * m->nbody, 1.0);
+  } else if (task == "ant_no_contact_forces") {
+    range(d->qpos, 2, m->nq), range(d->qvel, 0, m->nv);
   } else {  // both humanoid tasks
     range(d->qpos, 2, m->nq), range(d->qvel, 0, m->nv), range(d->cinert, 0, 10 * m->nbody);
     range(d->cvel, 0, 6 * m->nbody), range(d->qfrc_actuator, 0, m->nv);
@@ -79,7 +89,7 @@ std::vector<double> gymnasium_observation(const std::string& task, const mjModel
 }
 
 TEST(MujocoBodies, FlatObservationIsGymnasiumV4s) {
-  for (const Row& r : kPaperTable) {
+  for (const Row& r : all_tasks()) {
     SCOPED_TRACE(r.task);
     MujocoEnv env = make_gym_env(r.task);
     env.reset(5);
@@ -347,6 +357,19 @@ TEST(MujocoTasks, AntRewardAndTermination) {
   EXPECT_FALSE(env.task().terminated(env.model(), env.data()));
   set_state(env, {{2, 1.2}});  // and through step(): high up it stays high for one step
   EXPECT_TRUE(env.step(std::vector<double>(8, 0.0)).terminated);
+}
+
+TEST(MujocoTasks, AntWithoutContactForcesHasNoContactCost) {
+  MujocoEnv env = make_gym_env("ant_no_contact_forces");
+  set_state(env, {}, {{0, 1.0}});
+  const int torso = mj_name2id(env.model(), mjOBJ_BODY, "torso");
+  const double x0 = env.data()->xpos[3 * torso];
+  const std::vector<double> a = {0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7, -0.8};
+  const auto& s = env.step(a);
+  EXPECT_DOUBLE_EQ(s.reward, (env.data()->xpos[3 * torso] - x0) / 0.05 + 1.0 - 0.5 * sumsq(a));
+  EXPECT_EQ(s.observation.flat.size(), 27);
+  set_state(env, {{2, 0.15}});
+  EXPECT_TRUE(env.task().terminated(env.model(), env.data()));
 }
 
 double mass_centre_x(const mjModel* m, const mjData* d) {

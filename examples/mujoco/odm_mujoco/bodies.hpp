@@ -1,5 +1,6 @@
 // The Gymnasium v4 bodies and tasks by name: "swimmer", "reacher", "hopper", "halfcheetah",
-// "walker2d", "ant", "humanoid", "humanoid_standup". The MJCF files are ours
+// "walker2d", "ant", "humanoid", "humanoid_standup", and "ant_no_contact_forces" (Ant-v4's default
+// 27 observations; "ant" is the paper's 111). The MJCF files are ours
 // (examples/mujoco/bodies/, written from the published body facts); the directory defaults to the
 // source tree's and can be given.
 #pragma once
@@ -19,19 +20,22 @@
 
 namespace odm::mujoco {
 
-inline const std::array<const char*, 8>& gym_task_names() {
-  static const std::array<const char*, 8> names = {"swimmer",     "reacher",         "hopper",
-                                                   "halfcheetah", "walker2d",        "ant",
-                                                   "humanoid",    "humanoid_standup"};
+inline const std::array<const char*, 9>& gym_task_names() {
+  static const std::array<const char*, 9> names = {
+      "swimmer", "reacher",  "hopper",           "halfcheetah",          "walker2d",
+      "ant",     "humanoid", "humanoid_standup", "ant_no_contact_forces"};
   return names;
 }
 
 inline std::filesystem::path default_body_dir() { return ODM_MUJOCO_BODY_DIR; }
 
-// The MJCF file a task runs on (both humanoid tasks share one body).
+// The MJCF file a task runs on (both humanoid tasks share one body, and both ant tasks).
 inline std::filesystem::path gym_body_file(const std::string& task,
                                            const std::filesystem::path& dir = default_body_dir()) {
-  return dir / ((task == "humanoid_standup" ? std::string("humanoid") : task) + ".xml");
+  const std::string body = task == "humanoid_standup"        ? "humanoid"
+                           : task == "ant_no_contact_forces" ? "ant"
+                                                             : task;
+  return dir / (body + ".xml");
 }
 
 inline std::unique_ptr<Task> make_gym_task(const std::string& name) {
@@ -72,7 +76,8 @@ inline std::unique_ptr<Task> make_gym_task(const std::string& name) {
                                                        .qvel_noise = 0.1},
                                          /*first_obs_qpos=*/2, /*ctrl_weight=*/1e-4);
   if (name == "reacher") return std::make_unique<ReacherTask>();
-  if (name == "ant") return std::make_unique<AntTask>();
+  if (name == "ant") return std::make_unique<AntTask>(/*contact_forces=*/true);
+  if (name == "ant_no_contact_forces") return std::make_unique<AntTask>(/*contact_forces=*/false);
   if (name == "humanoid") return std::make_unique<HumanoidTask>(HumanoidTask::Goal::walk);
   if (name == "humanoid_standup")
     return std::make_unique<HumanoidTask>(HumanoidTask::Goal::standup);

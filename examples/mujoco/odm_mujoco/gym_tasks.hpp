@@ -204,23 +204,27 @@ class ReacherTask : public GymTask {
   double reward_ = 0;
 };
 
-// Ant-v4 with use_contact_forces=True: 111 observations (qpos[2:], qvel, clipped cfrc_ext of
-// every body, world included, as v4 does), torso x velocity + 1 - 0.5 |a|^2 - 5e-4 |cfrc|^2.
+// Ant-v4. With contact forces (use_contact_forces=True, the paper's table): 111 observations
+// (qpos[2:], qvel, clipped cfrc_ext of every body, world included, as v4 does) and reward torso x
+// velocity + 1 - 0.5 |a|^2 - 5e-4 |cfrc|^2. Without (v4's default): 27 observations and no contact
+// cost, which is what Ant-v3 on mujoco-py 2.x computed in effect (its cfrc_ext stayed zero, see
+// docs/design/0037), so the published Ant-v3 PPO figures are comparable to this one.
 class AntTask : public GymTask {
  public:
-  AntTask()
-      : GymTask({.name = "ant",
+  explicit AntTask(bool contact_forces = true)
+      : GymTask({.name = contact_forces ? "ant" : "ant_no_contact_forces",
                  .frame_skip = 5,
                  .max_steps = 1000,
                  .qpos_noise = 0.1,
                  .qvel_noise = 0.1,
                  .qvel_normal = true},
-                [](const mjModel* m) {
-                  return std::vector<Segment>{{Quantity::qpos, 2, m->nq},
-                                              {Quantity::qvel, 0, m->nv},
-                                              {Quantity::cfrc_ext, 0, m->nbody, 1.0}};
-                }) {}
-  bool needs_contact_forces() const override { return true; }
+                [contact_forces](const mjModel* m) {
+                  std::vector<Segment> s{{Quantity::qpos, 2, m->nq}, {Quantity::qvel, 0, m->nv}};
+                  if (contact_forces) s.push_back({Quantity::cfrc_ext, 0, m->nbody, 1.0});
+                  return s;
+                }),
+        contact_forces_(contact_forces) {}
+  bool needs_contact_forces() const override { return contact_forces_; }
   env::Morphology morphology(const mjModel* m) override {
     torso_ = body_id(m, "torso");
     return GymTask::morphology(m);
@@ -229,8 +233,8 @@ class AntTask : public GymTask {
     x_before_ = d->xpos[3 * torso_];
   }
   double reward(const mjModel* m, const mjData* d, std::span<const double> a) override {
-    return detail::forward_reward_and_costs(d->xpos[3 * torso_] - x_before_, dt(m), 1.0, 0.5, a) -
-           5e-4 * contact_cost_sum(m, d);
+    const double r = detail::forward_reward_and_costs(d->xpos[3 * torso_] - x_before_, dt(m), 1.0, 0.5, a);
+    return contact_forces_ ? r - 5e-4 * contact_cost_sum(m, d) : r;
   }
   static double contact_cost_sum(const mjModel* m, const mjData* d) {
     double s = 0;
@@ -248,6 +252,7 @@ class AntTask : public GymTask {
   }
 
  private:
+  bool contact_forces_;
   int torso_ = -1;
   double x_before_ = 0;
 };
