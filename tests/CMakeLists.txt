@@ -33,6 +33,7 @@ odm_test(optim_torch_test)
 odm_test(io_safetensors_test)
 odm_test(io_checkpoint_test)
 odm_test(io_safetensors_fuzz_test)
+odm_test(io_state_stream_test)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
@@ -100,7 +101,8 @@ set_tests_properties(torch.transformer_golden PROPERTIES SKIP_RETURN_CODE 77 TIM
 
 # The environment library (odm::env): contract, pure C++ body, wrappers, vector environment.
 find_package(Threads REQUIRED)
-foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test)
+foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test
+    env_snapshot_test)
   odm_test(${name})
   target_link_libraries(${name} PRIVATE Threads::Threads)
 endforeach()
@@ -114,7 +116,7 @@ odm_compile_fail(environment_ environment_concept.cpp
 
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
-  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test)
+  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
       odm_test(${name})
       target_link_libraries(${name} PRIVATE odm_mujoco Threads::Threads)
@@ -234,9 +236,34 @@ if(TARGET odm_trainer)
         PASS_REGULAR_EXPRESSION "body unimal:.*floor-1409-0-12-01-12-30-07.xml, 2 copies.*done at step 4096")
     endif()
   endif()
+  # Ctrl-C, then --resume: the same final checkpoint file and progress rows as a run left alone;
+  # likewise a resume from a periodic checkpoint (docs/design/0038). And a NaN put into a
+  # parameter stops the run by name, keeping the last good checkpoint.
   add_test(NAME example.odm_interrupt_and_resume
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/interrupt_and_resume.sh $<TARGET_FILE:odm_trainer>
       ${CMAKE_CURRENT_BINARY_DIR}/odm_interrupt_out)
   set_tests_properties(example.odm_interrupt_and_resume PROPERTIES
     PASS_REGULAR_EXPRESSION "interrupt and resume: ok" TIMEOUT 120)
+  add_test(NAME example.odm_resume_is_exact
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/resume_is_exact.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_resume_exact_out reacher3_passive 40960 16384)
+  set_tests_properties(example.odm_resume_is_exact PROPERTIES
+    PASS_REGULAR_EXPRESSION "final checkpoint identical" TIMEOUT 120)
+  add_test(NAME example.odm_nan_stops_and_keeps_last_good_checkpoint
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/nan_fault.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_nan_out)
+  set_tests_properties(example.odm_nan_stops_and_keeps_last_good_checkpoint PROPERTIES
+    PASS_REGULAR_EXPRESSION "nan fault: ok" TIMEOUT 120)
+  if(TARGET odm_mujoco)  # contacts, RK4 and the normalisers through a MuJoCo resume
+    add_test(NAME example.odm_interrupt_and_resume_hopper
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/interrupt_and_resume.sh $<TARGET_FILE:odm_trainer>
+        ${CMAKE_CURRENT_BINARY_DIR}/odm_interrupt_hopper_out hopper 81920)
+    set_tests_properties(example.odm_interrupt_and_resume_hopper PROPERTIES
+      PASS_REGULAR_EXPRESSION "interrupt and resume: ok" TIMEOUT 180)
+    add_test(NAME example.odm_resume_is_exact_ant
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/resume_is_exact.sh $<TARGET_FILE:odm_trainer>
+        ${CMAKE_CURRENT_BINARY_DIR}/odm_resume_exact_ant_out ant 24576 8192)
+    set_tests_properties(example.odm_resume_is_exact_ant PROPERTIES
+      PASS_REGULAR_EXPRESSION "final checkpoint identical" TIMEOUT 180)
+  endif()
 endif()

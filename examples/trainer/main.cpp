@@ -11,6 +11,9 @@
 // <out>/progress.csv (SB3's column names) every iteration, a checkpoint every --checkpoint-every
 // steps (parameters, Adam state, normaliser statistics, counters, RNG, settings) and at the end,
 // and <out>/learning_curve.svg. Ctrl-C ends the current iteration, saves a checkpoint and exits.
+// A checkpoint also holds the run state (odm.run_state: every environment copy's physics, RNGs
+// and counters, the normalisers, PPO's counters, RNG and recent episodes), so --resume continues
+// the run bit for bit: the final checkpoint equals an uninterrupted run's (docs/design/0038).
 // Bodies: the pure C++ planar reachers (reacher2 .. reacher8), and, when examples/mujoco is built
 // (ODM_TRAINER_MUJOCO), the Gymnasium v4 MuJoCo bodies by name and Unimal MJCF files (--unimal).
 // The train/eval code is templated on the environment type; with_body() dispatches once on the
@@ -19,6 +22,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <limits>
+#include <type_traits>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -30,6 +35,7 @@
 #include "odm/env/normalize_observation.hpp"
 #include "odm/env/planar_reacher.hpp"
 #include "odm/env/scale_reward.hpp"
+#include "odm/env/snapshot.hpp"
 #include "odm/env/time_limit.hpp"
 #include "odm/env/vector_env.hpp"
 #include "odm/io/checkpoint.hpp"
@@ -154,7 +160,7 @@ env::RunningMeanStd::State normaliser_state(const io::Metadata& m, const std::st
 // good checkpoint.
 template <class Ppo, class E>
 void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Envs<E>& envs,
-          const std::string& body, std::uint64_t seed) {
+          const std::string& body, std::uint64_t seed, const std::string& run_state) {
   io::Metadata meta = {{"odm.body", body},
                        {"odm.algo", "ppo"},
                        {"odm.preset", ppo.config().preset_name},
@@ -164,6 +170,7 @@ void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Env
                        {"odm.timesteps", std::to_string(ppo.timesteps())},
                        {"odm.n_updates", std::to_string(ppo.stats().n_updates)},
                        {"odm.rng", rng_text(ppo.rng())}};
+  if (!run_state.empty()) meta.emplace("odm.run_state", run_state);
   meta.merge(normaliser_metadata("odm.obs_norm", envs.obs.state()));
   meta.merge(normaliser_metadata("odm.reward_norm", envs.reward.state()));
   const auto tmp = path.string() + ".tmp";
@@ -198,6 +205,9 @@ int train(int argc, char** argv) {
   const std::string out_dir = cli.text("out", default_out);
   const long every = cli.integer("checkpoint-every", 100'000, 1, 10'000'000'000L);
   const std::string resume = cli.text("resume", "");
+  const long keep = cli.integer("keep-checkpoints", 0, 0, 1);  // 1: also checkpoint-<steps>.safetensors
+  // For testing the fault path: after this iteration, a parameter is set to NaN (0: never).
+  const long inject_nan = cli.integer("debug-inject-nan", 0, 0, 1L << 40);
   if (!cli.finish()) return 0;
   if (algo != "ppo")
     throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo; "
@@ -225,18 +235,44 @@ int train(int argc, char** argv) {
     std::mt19937_64 init{std::uint64_t(seed)};
     policy.reset(init);
     auto run = [&](auto& venv) {
+      using Venv = std::remove_cvref_t<decltype(venv)>;
       rl::Ppo ppo(venv, policy, config, std::uint64_t(seed));
+      auto run_state = [&] {
+        std::string text;  // stays empty where the environment cannot be snapshot
+        if constexpr (env::SnapshottableVector<Venv>) {
+          io::StateWriter w;
+          ppo.save_state(w);
+          venv.save_snapshot(w);
+          text = w.text();
+        }
+        return text;
+      };
       std::ofstream csv;
       if (!resume.empty()) {
         io::load_checkpoint<float>(resume, policy, ppo.optimizer());
         envs.obs.load_state(normaliser_state(resumed, "odm.obs_norm"));
         envs.reward.load_state(normaliser_state(resumed, "odm.reward_norm"));
-        ppo.resume_at(std::stol(need(resumed, "odm.iteration", resume)),
-                      std::stol(need(resumed, "odm.timesteps", resume)),
-                      std::stol(need(resumed, "odm.n_updates", resume)));
-        std::istringstream(need(resumed, "odm.rng", resume)) >> ppo.rng();
+        const auto state = resumed.find("odm.run_state");
+        bool exact = false;
+        if constexpr (env::SnapshottableVector<Venv>) {
+          if (state != resumed.end()) {
+            auto r = io::StateReader::from_text(state->second, "--resume " + resume + ": odm.run_state");
+            ppo.load_state(r, /*environment_restored=*/true);
+            venv.load_snapshot(r);
+            r.finish();
+            exact = true;
+          }
+        }
+        if (!exact) {  // an older checkpoint: counters only, episodes in flight start again
+          ppo.resume_at(std::stol(need(resumed, "odm.iteration", resume)),
+                        std::stol(need(resumed, "odm.timesteps", resume)),
+                        std::stol(need(resumed, "odm.n_updates", resume)));
+          std::istringstream(need(resumed, "odm.rng", resume)) >> ppo.rng();
+        }
         csv.open(dir / "progress.csv", std::ios::app);
-        std::printf("resumed %s at step %ld\n", resume.c_str(), ppo.timesteps());
+        std::printf("resumed %s at step %ld (%s)\n", resume.c_str(), ppo.timesteps(),
+                    exact ? "run state restored: continues exactly"
+                          : "no run state in it: environments restart, not bit-exact");
       } else {
         csv.open(dir / "progress.csv");
         csv << kColumns << "\n";
@@ -262,8 +298,17 @@ int train(int argc, char** argv) {
           rollout_seconds += s.rollout_seconds, update_seconds += s.update_seconds;
           if (std::isfinite(s.ep_rew_mean)) xs.push_back(double(s.total_timesteps)), ys.push_back(s.ep_rew_mean);
           if (s.total_timesteps >= next_checkpoint) {
-            save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
+            const std::string state = run_state();
+            save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed), state);
+            if (keep)
+              save(dir / ("checkpoint-" + std::to_string(s.total_timesteps) + ".safetensors"), policy,
+                   ppo, envs, body_name, std::uint64_t(seed), state);
             next_checkpoint = (s.total_timesteps / every + 1) * every;
+          }
+          if (inject_nan > 0 && s.iteration == inject_nan) {
+            std::fprintf(stderr, "odm train: --debug-inject-nan: parameter '%s' set to NaN after iteration %ld\n",
+                         ppo.optimizer().params()[0].name.c_str(), s.iteration);
+            ppo.optimizer().params()[0].slot->value[0] = std::numeric_limits<float>::quiet_NaN();
           }
           if (g_interrupted) interrupted = true;
           return !interrupted;
@@ -273,7 +318,7 @@ int train(int argc, char** argv) {
                      std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
         return 1;
       }
-      save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed));
+      save(ckpt, policy, ppo, envs, body_name, std::uint64_t(seed), run_state());
       io::SvgPlot plot("PPO on " + body_name + " (preset " + config.preset_name + ")", "steps",
                        "mean episode return (last 100)");
       plot.add("ep_rew_mean", xs, ys);

@@ -1,25 +1,38 @@
 #!/usr/bin/env bash
-# Ctrl-C during `odm train` saves a checkpoint and exits with 130; `--resume` continues from it to
-# the requested step count. Usage: interrupt_and_resume.sh <path to odm> <scratch dir>
+# Ctrl-C during `odm train` saves a checkpoint and exits with 130; `--resume` continues from it,
+# and the result is the uninterrupted run's bit for bit: the same final checkpoint file and the
+# same progress.csv rows (wall-clock columns aside).
+# Usage: interrupt_and_resume.sh <path to odm> <scratch dir> [body] [steps]
 set -euo pipefail
 odm="$1"
 dir="$2"
-rm -rf "$dir"
-"$odm" train --steps 100000000 --envs 2 --out "$dir" > "$dir.log" 2>&1 &
+body="${3:-reacher2}"
+steps="${4:-163840}"  # 40 iterations of 2 x 2048: far more than the one the interrupt waits for
+rm -rf "$dir" "$dir.full"
+"$odm" train --body "$body" --steps "$steps" --envs 2 --out "$dir" > "$dir.log" 2>&1 &
 pid=$!
-for _ in $(seq 1 100); do  # wait for the first iteration (the CSV has a data row)
+for _ in $(seq 1 600); do  # wait for the first iteration (the CSV has a data row)
   [ -f "$dir/progress.csv" ] && [ "$(wc -l < "$dir/progress.csv")" -ge 2 ] && break
-  sleep 0.1
+  sleep 0.05
 done
 kill -INT "$pid"
 status=0
 wait "$pid" || status=$?
-cat "$dir.log"
-[ "$status" -eq 130 ] || { echo "expected exit status 130 after Ctrl-C, got $status"; exit 1; }
+grep -v '^train ' "$dir.log"
+[ "$status" -eq 130 ] || { echo "expected exit status 130 after Ctrl-C, got $status (finished first? raise steps)"; exit 1; }
 [ -f "$dir/checkpoint.safetensors" ] || { echo "no checkpoint after Ctrl-C"; exit 1; }
-grep -q "^interrupted at step" "$dir.log" || { echo "no 'interrupted at step' line"; exit 1; }
 at=$(sed -n 's/^interrupted at step \([0-9]*\).*/\1/p' "$dir.log")
-"$odm" train --resume "$dir/checkpoint.safetensors" --out "$dir" --envs 2 --steps $((at + 8192)) | tee "$dir.log2"
-grep -q "^resumed .* at step $at" "$dir.log2" || { echo "did not resume at step $at"; exit 1; }
-grep -q "^done at step $((at + 8192))" "$dir.log2" || { echo "did not finish at step $((at + 8192))"; exit 1; }
+[ -n "$at" ] || { echo "no 'interrupted at step' line"; exit 1; }
+"$odm" train --body "$body" --resume "$dir/checkpoint.safetensors" --out "$dir" --envs 2 --steps "$steps" \
+  | grep -v '^train ' | tee "$dir.log2"
+grep -q "^resumed .* at step $at (run state restored: continues exactly)" "$dir.log2" || { echo "did not resume exactly at step $at"; exit 1; }
+grep -q "^done at step $steps" "$dir.log2" || { echo "did not finish at step $steps"; exit 1; }
+"$odm" train --body "$body" --out "$dir.full" --envs 2 --steps "$steps" > "$dir.full.log" 2>&1
+cmp "$dir/checkpoint.safetensors" "$dir.full/checkpoint.safetensors" ||
+  { echo "the resumed run's final checkpoint differs from the uninterrupted run's"; exit 1; }
+# progress.csv without time/fps (3) and time/time_elapsed (4): the numbers of every iteration.
+cut -d, -f1,2,5- "$dir/progress.csv" > "$dir.rows"
+cut -d, -f1,2,5- "$dir.full/progress.csv" > "$dir.full.rows"
+diff "$dir.rows" "$dir.full.rows" || { echo "progress.csv rows differ"; exit 1; }
+echo "interrupted at step $at of $steps; final checkpoints identical ($(stat -c %s "$dir.full/checkpoint.safetensors") bytes), $(($(wc -l < "$dir.rows") - 1)) progress rows identical"
 echo "interrupt and resume: ok"

@@ -6,17 +6,27 @@
 // non-finite state afterwards) ends the episode as terminated with `diverged` set; so does a full
 // contact or constraint buffer, after which MuJoCo drops constraints. A MuJoCo error
 // (SimulatorError) leaves the copy needing a reset. Nothing is allocated per step.
+//
+// Snapshots (odm/env/snapshot.hpp) replay the last MuJoCo call: mjData's derived fields after
+// mj_step (positions, contact forces) belong to intermediate states of the integrator, which
+// cannot be recomputed from qpos/qvel. So the inputs of the last call (mj_forward at reset, or
+// the step's final mj_step) are kept, about nq + 3 nv + nu numbers a step, and a restore sets
+// them and makes that call again: mjData then holds what it held, bit for bit
+// (docs/design/0038).
 #pragma once
 
 #include <mujoco/mujoco.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <memory>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/snapshot.hpp"
 #include "odm_mujoco/handlers.hpp"
 #include "odm_mujoco/model.hpp"
 #include "odm_mujoco/task.hpp"
@@ -34,6 +44,17 @@ class MujocoEnv {
     morphology_ = task_->morphology(model_.get());
     morphology_.validate();
     step_.observation.resize(morphology_);
+    const mjModel* m = model_.get();
+    last_call_.qpos.resize(std::size_t(m->nq));
+    last_call_.qvel.resize(std::size_t(m->nv));
+    last_call_.act.resize(std::size_t(m->na));
+    last_call_.qacc_warmstart.resize(std::size_t(m->nv));
+    last_call_.ctrl.resize(std::size_t(m->nu));
+    last_call_.qfrc_applied.resize(std::size_t(m->nv));
+    last_call_.xfrc_applied.resize(std::size_t(6 * m->nbody));
+    last_call_.mocap_pos.resize(std::size_t(3 * m->nmocap));
+    last_call_.mocap_quat.resize(std::size_t(4 * m->nmocap));
+    last_call_.userdata.resize(std::size_t(m->nuserdata));
   }
 
   const env::Morphology& morphology() const { return morphology_; }
@@ -46,6 +67,7 @@ class MujocoEnv {
     try {
       mj_resetData(m, d);
       task_->reset(m, d, rng_);
+      last_call_.capture(m, d, Call::forward);
       mj_forward(m, d);
       if (task_->needs_contact_forces()) mj_rnePostConstraint(m, d);
     } catch (const SimulatorError& e) {
@@ -77,6 +99,7 @@ class MujocoEnv {
         // Zeroed first: mj_resetData (inside a silent reset) zeroes them and sets the one that
         // fired back to 1, so comparing with the old count could miss a repeat.
         for (int w : kFailureWarnings) d->warning[w].number = 0;
+        if (k == task_->frame_skip() - 1) last_call_.capture(m, d, Call::step);
         mj_step(m, d);
         for (int w : kFailureWarnings) diverged = diverged || d->warning[w].number > 0;
       }
@@ -103,6 +126,52 @@ class MujocoEnv {
     return step_;
   }
 
+  void save_snapshot(io::StateWriter& w) const {
+    if (!running_)
+      throw UsageError("odm::mujoco::MujocoEnv '" + morphology_.name +
+                       "': save_snapshot: only inside an episode (after reset, before it ends)");
+    w.bytes("mujoco.body", morphology_.name);
+    w.engine("mujoco.rng", rng_);
+    w.u64("mujoco.steps", std::uint64_t(steps_));
+    w.f64("mujoco.return", return_);
+    last_call_.save(w);
+    task_->save_state(w);
+  }
+  const env::Observation& load_snapshot(io::StateReader& r) {
+    const std::string body = r.bytes("mujoco.body");
+    if (body != morphology_.name)
+      throw ValueError(r.what() + ": a snapshot of body '" + body + "', this copy is '" +
+                       morphology_.name + "'");
+    running_ = false;
+    r.engine("mujoco.rng", rng_);
+    steps_ = Index(r.u64("mujoco.steps"));
+    return_ = r.f64("mujoco.return");
+    last_call_.load(r);
+    task_->load_state(r);
+    const mjModel* m = model_.get();
+    mjData* d = data_.get();
+    try {
+      mj_resetData(m, d);
+      last_call_.apply(m, d);
+      if (last_call_.call == Call::forward) {
+        mj_forward(m, d);
+      } else {
+        for (int w : kFailureWarnings) d->warning[w].number = 0;
+        mj_step(m, d);
+      }
+      if (task_->needs_contact_forces()) mj_rnePostConstraint(m, d);
+    } catch (const SimulatorError& e) {
+      throw SimulatorError("odm::mujoco::MujocoEnv '" + morphology_.name + "': load_snapshot: " +
+                           e.what());
+    }
+    if (bad_state())
+      throw ValueError(r.what() + ": the snapshot of '" + morphology_.name +
+                       "' gives a non-finite state");
+    task_->observe(m, d, step_.observation);
+    running_ = true;
+    return step_.observation;
+  }
+
   // For tests and tools: the model, this copy's data, and the task.
   const mjModel* model() const { return model_.get(); }
   mjData* data() { return data_.get(); }
@@ -126,17 +195,88 @@ class MujocoEnv {
     return false;
   }
 
+  // The inputs of the last mj_forward (reset) or final mj_step of a step: what a snapshot replays.
+  enum class Call : std::uint64_t { forward = 1, step = 2 };
+  struct LastCall {
+    Call call = Call::forward;
+    double time = 0;
+    std::vector<double> qpos, qvel, act, qacc_warmstart, ctrl, qfrc_applied, xfrc_applied,
+        mocap_pos, mocap_quat, userdata;
+
+    void capture(const mjModel* m, const mjData* d, Call c) {
+      call = c;
+      time = d->time;
+      std::copy_n(d->qpos, m->nq, qpos.data());
+      std::copy_n(d->qvel, m->nv, qvel.data());
+      std::copy_n(d->act, m->na, act.data());
+      std::copy_n(d->qacc_warmstart, m->nv, qacc_warmstart.data());
+      std::copy_n(d->ctrl, m->nu, ctrl.data());
+      std::copy_n(d->qfrc_applied, m->nv, qfrc_applied.data());
+      std::copy_n(d->xfrc_applied, 6 * m->nbody, xfrc_applied.data());
+      std::copy_n(d->mocap_pos, 3 * m->nmocap, mocap_pos.data());
+      std::copy_n(d->mocap_quat, 4 * m->nmocap, mocap_quat.data());
+      std::copy_n(d->userdata, m->nuserdata, userdata.data());
+    }
+    void apply(const mjModel* m, mjData* d) const {
+      d->time = time;
+      std::copy_n(qpos.data(), m->nq, d->qpos);
+      std::copy_n(qvel.data(), m->nv, d->qvel);
+      std::copy_n(act.data(), m->na, d->act);
+      std::copy_n(qacc_warmstart.data(), m->nv, d->qacc_warmstart);
+      std::copy_n(ctrl.data(), m->nu, d->ctrl);
+      std::copy_n(qfrc_applied.data(), m->nv, d->qfrc_applied);
+      std::copy_n(xfrc_applied.data(), 6 * m->nbody, d->xfrc_applied);
+      std::copy_n(mocap_pos.data(), 3 * m->nmocap, d->mocap_pos);
+      std::copy_n(mocap_quat.data(), 4 * m->nmocap, d->mocap_quat);
+      std::copy_n(userdata.data(), m->nuserdata, d->userdata);
+    }
+    void save(io::StateWriter& w) const {
+      w.u64("mujoco.call", std::uint64_t(call));
+      w.f64("mujoco.time", time);
+      w.f64s("mujoco.qpos", qpos);
+      w.f64s("mujoco.qvel", qvel);
+      w.f64s("mujoco.act", act);
+      w.f64s("mujoco.qacc_warmstart", qacc_warmstart);
+      w.f64s("mujoco.ctrl", ctrl);
+      w.f64s("mujoco.qfrc_applied", qfrc_applied);
+      w.f64s("mujoco.xfrc_applied", xfrc_applied);
+      w.f64s("mujoco.mocap_pos", mocap_pos);
+      w.f64s("mujoco.mocap_quat", mocap_quat);
+      w.f64s("mujoco.userdata", userdata);
+    }
+    void load(io::StateReader& r) {
+      const std::uint64_t c = r.u64("mujoco.call");
+      if (c != std::uint64_t(Call::forward) && c != std::uint64_t(Call::step))
+        throw ValueError(r.what() + ": field 'mujoco.call' is " + std::to_string(c) +
+                         ", not 1 (reset) or 2 (step)");
+      call = Call(c);
+      time = r.f64("mujoco.time");
+      r.f64s("mujoco.qpos", qpos);
+      r.f64s("mujoco.qvel", qvel);
+      r.f64s("mujoco.act", act);
+      r.f64s("mujoco.qacc_warmstart", qacc_warmstart);
+      r.f64s("mujoco.ctrl", ctrl);
+      r.f64s("mujoco.qfrc_applied", qfrc_applied);
+      r.f64s("mujoco.xfrc_applied", xfrc_applied);
+      r.f64s("mujoco.mocap_pos", mocap_pos);
+      r.f64s("mujoco.mocap_quat", mocap_quat);
+      r.f64s("mujoco.userdata", userdata);
+    }
+  };
+
   ModelPtr model_;
   std::unique_ptr<Task> task_;
   DataPtr data_;
   env::Morphology morphology_;
   env::Step step_;
   Rng rng_;
+  LastCall last_call_;
   bool running_ = false;
   Index steps_ = 0;
   double return_ = 0;
 };
 
 static_assert(env::check_environment<MujocoEnv>());
+static_assert(env::Snapshottable<MujocoEnv>);
 
 }  // namespace odm::mujoco

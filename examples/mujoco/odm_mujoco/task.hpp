@@ -1,7 +1,8 @@
 // A task: what a body is asked to do. It decides the morphology and observation, the reset
 // distribution, the reward and the termination; the environment (mujoco_env.hpp) does the rest.
 // A task object belongs to one environment copy, so it may keep per-step state (the x position
-// before a step, say).
+// before a step, say). State that lives longer than one step (set at reset, read later) must go
+// through save_state/load_state, or a resumed run would not continue exactly.
 #pragma once
 
 #include <mujoco/mujoco.h>
@@ -12,6 +13,7 @@
 #include <string>
 
 #include "odm/env/morphology.hpp"
+#include "odm/io/state_stream.hpp"
 
 namespace odm::mujoco {
 
@@ -34,6 +36,9 @@ class Task {
   virtual void before_step(const mjModel* m, const mjData* d, std::span<const double> action) = 0;
   virtual double reward(const mjModel* m, const mjData* d, std::span<const double> action) = 0;
   virtual bool terminated(const mjModel* m, const mjData* d) const = 0;
+  // Snapshot of the state that lives across steps (none by default).
+  virtual void save_state(io::StateWriter&) const {}
+  virtual void load_state(io::StateReader&) {}
 };
 
 // Gymnasium's reset noise helpers.

@@ -204,6 +204,8 @@ class UnimalTask : public Task {
   bool terminated(const mjModel*, const mjData* d) const override {
     return d->xpos[3 * torso_ + 2] < 0.5 * start_height_;
   }
+  void save_state(io::StateWriter& w) const override { w.f64("unimal.start_height", start_height_); }
+  void load_state(io::StateReader& r) override { start_height_ = r.f64("unimal.start_height"); }
   double start_height() const { return start_height_; }
   Index limbs() const { return limbs_; }
 

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/snapshot.hpp"
 
 namespace odm::env {
 
@@ -34,6 +35,17 @@ class ClipAction {
 
   // The action the inner environment received in the last step.
   std::span<const double> last_clipped_action() const { return clipped_; }
+  void save_snapshot(io::StateWriter& w) const
+    requires Snapshottable<E>
+  {
+    inner_.save_snapshot(w);
+  }
+  const Observation& load_snapshot(io::StateReader& r)
+    requires Snapshottable<E>
+  {
+    return inner_.load_snapshot(r);
+  }
+
   E& inner() { return inner_; }
   const E& inner() const { return inner_; }
 

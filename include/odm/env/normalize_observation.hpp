@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "odm/env/running_mean_std.hpp"
+#include "odm/env/snapshot.hpp"
 #include "odm/env/vector_environment.hpp"
 
 namespace odm::env {
@@ -81,6 +82,31 @@ class NormalizeObservation {
                  .cwiseMin(clip_)
                  .matrix();
     unflatten(o);
+  }
+
+  // Snapshot: the inner environment's, then the statistics; the normalised observations are
+  // recomputed from them exactly as refresh() computed them.
+  void save_snapshot(io::StateWriter& w) const
+    requires SnapshottableVector<V>
+  {
+    inner_.save_snapshot(w);
+    save_vector(w, "normalize_observation.mean", stats_.mean());
+    save_vector(w, "normalize_observation.var", stats_.var());
+    w.f64("normalize_observation.count", stats_.count());
+  }
+  void load_snapshot(io::StateReader& r)
+    requires SnapshottableVector<V>
+  {
+    inner_.load_snapshot(r);
+    RunningMeanStd::State s{Eigen::VectorXd(stats_.dim()), Eigen::VectorXd(stats_.dim()), 0};
+    load_vector(r, "normalize_observation.mean", s.mean);
+    load_vector(r, "normalize_observation.var", s.var);
+    s.count = r.f64("normalize_observation.count");
+    stats_.load_state(s);
+    const bool training = training_;
+    training_ = false;  // rebuild the observations without counting them again
+    refresh(false);
+    training_ = training;
   }
 
   V& inner() { return inner_; }

@@ -30,6 +30,7 @@
 #include <string>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/snapshot.hpp"
 
 namespace odm::env {
 
@@ -153,6 +154,28 @@ class PlanarReacher {
       throw ValueError(who + "the target must be finite");
     for (Index k = 0; k < cfg_.links; ++k) q_[k] = q[std::size_t(k)], qvel_[k] = qvel[std::size_t(k)];
     target_ = {target_x, target_y};
+    started_ = true;
+    ended_ = false;
+    observe();
+    return step_.observation;
+  }
+
+  // Snapshot (snapshot.hpp): the RNG, joint state and target; the next steps then match.
+  void save_snapshot(io::StateWriter& w) const {
+    if (!started_ || ended_)
+      throw UsageError("odm::env::PlanarReacher::save_snapshot: only inside an episode");
+    w.engine("reacher.rng", rng_);
+    save_vector(w, "reacher.q", q_);
+    save_vector(w, "reacher.qvel", qvel_);
+    w.f64("reacher.target_x", target_.x());
+    w.f64("reacher.target_y", target_.y());
+  }
+  const Observation& load_snapshot(io::StateReader& r) {
+    r.engine("reacher.rng", rng_);
+    load_vector(r, "reacher.q", q_);
+    load_vector(r, "reacher.qvel", qvel_);
+    target_.x() = r.f64("reacher.target_x");
+    target_.y() = r.f64("reacher.target_y");
     started_ = true;
     ended_ = false;
     observe();

@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/snapshot.hpp"
 
 namespace odm::env {
 
@@ -42,6 +43,22 @@ class RecordEpisodeStatistics {
       step_.episode = {};
     }
     return step_;
+  }
+
+  void save_snapshot(io::StateWriter& w) const
+    requires Snapshottable<E>
+  {
+    inner_.save_snapshot(w);
+    w.f64("episode_statistics.return", return_);
+    w.u64("episode_statistics.length", std::uint64_t(length_));
+  }
+  const Observation& load_snapshot(io::StateReader& r)
+    requires Snapshottable<E>
+  {
+    const Observation& o = inner_.load_snapshot(r);
+    return_ = r.f64("episode_statistics.return");
+    length_ = Index(r.u64("episode_statistics.length"));
+    return o;
   }
 
   const EpisodeEnd& last_episode() const { return last_; }  // valid once episodes() > 0

@@ -15,6 +15,7 @@
 #include <string>
 
 #include "odm/env/running_mean_std.hpp"
+#include "odm/env/snapshot.hpp"
 #include "odm/env/vector_environment.hpp"
 
 namespace odm::env {
@@ -77,6 +78,29 @@ class ScaleReward {
   double gamma() const { return gamma_; }
   // The running discounted return of each copy (size() x 1).
   const RowMatrix<double>& discounted_returns() const { return returns_; }
+
+  // Snapshot: the inner environment's, the variance of the returns and every copy's return.
+  void save_snapshot(io::StateWriter& w) const
+    requires SnapshottableVector<V>
+  {
+    inner_.save_snapshot(w);
+    save_vector(w, "scale_reward.mean", stats_.mean());
+    save_vector(w, "scale_reward.var", stats_.var());
+    w.f64("scale_reward.count", stats_.count());
+    w.f64s("scale_reward.returns", std::span<const double>(returns_.data(), std::size_t(returns_.size())));
+  }
+  void load_snapshot(io::StateReader& r)
+    requires SnapshottableVector<V>
+  {
+    inner_.load_snapshot(r);
+    RunningMeanStd::State s{Eigen::VectorXd(1), Eigen::VectorXd(1), 0};
+    load_vector(r, "scale_reward.mean", s.mean);
+    load_vector(r, "scale_reward.var", s.var);
+    s.count = r.f64("scale_reward.count");
+    stats_.load_state(s);
+    r.f64s("scale_reward.returns", std::span<double>(returns_.data(), std::size_t(returns_.size())));
+    rewards_.setZero();
+  }
 
   V& inner() { return inner_; }
   const V& inner() const { return inner_; }

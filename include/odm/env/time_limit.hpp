@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/snapshot.hpp"
 
 namespace odm::env {
 
@@ -42,6 +43,21 @@ class TimeLimit {
     if (elapsed_ >= max_steps_) step_.truncated = true;
     ended_ = step_.done();
     return step_;
+  }
+
+  void save_snapshot(io::StateWriter& w) const
+    requires Snapshottable<E>
+  {
+    inner_.save_snapshot(w);
+    w.u64("time_limit.elapsed", std::uint64_t(elapsed_));
+  }
+  const Observation& load_snapshot(io::StateReader& r)
+    requires Snapshottable<E>
+  {
+    const Observation& o = inner_.load_snapshot(r);
+    elapsed_ = Index(r.u64("time_limit.elapsed"));
+    ended_ = false;
+    return o;
   }
 
   Index max_steps() const { return max_steps_; }

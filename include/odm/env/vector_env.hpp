@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/snapshot.hpp"
 #include "odm/env/thread_pool.hpp"
 
 namespace odm::env {
@@ -113,6 +114,44 @@ class VectorEnv {
 
   const RowMatrix<double>& flat_observations() const { return flat_; }
   const Eigen::VectorXd& rewards() const { return rewards_; }
+
+  // Snapshot (snapshot.hpp) of every copy and of the per-copy episode seeds and counters; after
+  // load_snapshot() the next step() continues exactly as this one would have.
+  void save_snapshot(io::StateWriter& w) const
+    requires Snapshottable<E>
+  {
+    if (!ready_) throw UsageError("odm::env::VectorEnv::save_snapshot: reset() first");
+    w.u64("vector_env.copies", std::uint64_t(size()));
+    w.u64("vector_env.seed", seed_);
+    for (std::size_t c = 0; c < envs_.size(); ++c) {
+      w.engine("vector_env.rng", rngs_[c]);
+      w.f64("vector_env.return", running_return_[c]);
+      w.u64("vector_env.length", std::uint64_t(running_length_[c]));
+      envs_[c].save_snapshot(w);
+    }
+  }
+  void load_snapshot(io::StateReader& r)
+    requires Snapshottable<E>
+  {
+    const std::uint64_t copies = r.u64("vector_env.copies");
+    if (copies != std::uint64_t(size()))
+      throw ValueError(r.what() + ": saved with " + std::to_string(copies) +
+                       " environment copies, this run has " + std::to_string(size()));
+    ready_ = false;
+    seed_ = r.u64("vector_env.seed");
+    for (std::size_t c = 0; c < envs_.size(); ++c) {
+      r.engine("vector_env.rng", rngs_[c]);
+      running_return_[c] = r.f64("vector_env.return");
+      running_length_[c] = Index(r.u64("vector_env.length"));
+      const Observation& o = envs_[c].load_snapshot(r);
+      check_observation(morph_, o);
+      current_[c] = &o;
+      flat_.row(Index(c)) = o.flat.transpose();
+      rewards_[Index(c)] = 0;
+      terminated_[c] = truncated_[c] = diverged_[c] = 0;
+    }
+    ready_ = true;
+  }
 
   // The copies themselves (for inspection in tests; stepping one directly desynchronises this).
   E& copy(Index i) { return envs_[at(i)]; }

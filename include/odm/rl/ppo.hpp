@@ -32,6 +32,7 @@
 #include <vector>
 
 #include "odm/env/vector_environment.hpp"
+#include "odm/io/state_stream.hpp"
 #include "odm/optim/adam.hpp"
 #include "odm/optim/clip.hpp"
 #include "odm/rl/gaussian_actor.hpp"
@@ -156,6 +157,44 @@ class Ppo {
     timesteps_ = timesteps_at_start_ = timesteps;
     n_updates_ = n_updates;
     seed_ += std::uint64_t(iteration);
+  }
+
+  // The run's own state for an exact resume: counters, the sampling RNG and the recent episodes
+  // behind ep_rew_mean. After load_state(r, /*environment_restored=*/true) the next iterate()
+  // continues from the environment as it stands (restored from its snapshot) instead of
+  // resetting it, so the run goes on bit for bit; with false it behaves as resume_at().
+  void save_state(io::StateWriter& w) const {
+    w.u64("ppo.iteration", std::uint64_t(iteration_));
+    w.u64("ppo.timesteps", std::uint64_t(timesteps_));
+    w.u64("ppo.n_updates", std::uint64_t(n_updates_));
+    w.u64("ppo.episodes", std::uint64_t(episodes_));
+    w.engine("ppo.rng", rng_);
+    w.u64("ppo.recent_next", recent_next_);
+    w.u64("ppo.recent_count", recent_count_);
+    for (std::size_t k = 0; k < recent_count_; ++k) {
+      w.f64("ppo.recent_return", recent_[k].episode_return);
+      w.u64("ppo.recent_length", std::uint64_t(recent_[k].length));
+    }
+  }
+  void load_state(io::StateReader& r, bool environment_restored) {
+    const long iteration = long(r.u64("ppo.iteration")), timesteps = long(r.u64("ppo.timesteps"));
+    const long n_updates = long(r.u64("ppo.n_updates"));
+    resume_at(iteration, timesteps, n_updates);
+    episodes_ = long(r.u64("ppo.episodes"));
+    r.engine("ppo.rng", rng_);
+    recent_next_ = std::size_t(r.u64("ppo.recent_next"));
+    recent_count_ = std::size_t(r.u64("ppo.recent_count"));
+    if (recent_next_ >= kRecentEpisodes || recent_count_ > kRecentEpisodes)
+      throw ValueError(r.what() + ": recent-episode ring position out of range");
+    for (std::size_t k = 0; k < recent_count_; ++k) {
+      recent_[k].episode_return = r.f64("ppo.recent_return");
+      recent_[k].length = Index(r.u64("ppo.recent_length"));
+    }
+    if (environment_restored) {
+      seed_ -= std::uint64_t(iteration);  // resume_at's reseed is for a reset we now skip
+      started_ = true;
+      start_time_ = std::chrono::steady_clock::now();
+    }
   }
 
   long iteration() const { return iteration_; }

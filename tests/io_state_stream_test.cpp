@@ -1,0 +1,117 @@
+// StateWriter/StateReader (odm/io/state_stream.hpp): exact round trips, and a clear ValueError for
+// every way a stream can be wrong: another field, another kind, another count, truncation at any
+// byte, bad hex, bytes left over.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "odm/io/state_stream.hpp"
+
+namespace odm::io {
+namespace {
+
+StateWriter sample() {
+  StateWriter w;
+  std::mt19937_64 rng(7);
+  rng.discard(5);
+  w.u64("count", 0xfedcba9876543210ULL);
+  w.f64("nan", std::numeric_limits<double>::quiet_NaN());
+  w.f64("tiny", 5e-324);
+  w.f64s("xs", std::vector<double>{1.0, -0.0, 1e300, -std::numeric_limits<double>::infinity()});
+  w.bytes("text", std::string("a\0b", 3));
+  w.engine("rng", rng);
+  return w;
+}
+
+TEST(StateStream, RoundTripIsExact) {
+  const StateWriter w = sample();
+  for (bool via_text : {false, true}) {
+    StateReader r = via_text ? StateReader::from_text(w.text(), "test") : StateReader(w.data(), "test");
+    EXPECT_EQ(r.u64("count"), 0xfedcba9876543210ULL);
+    EXPECT_TRUE(std::isnan(r.f64("nan")));
+    EXPECT_EQ(r.f64("tiny"), 5e-324);
+    std::vector<double> xs(4);
+    r.f64s("xs", xs);
+    EXPECT_EQ(xs[0], 1.0);
+    EXPECT_TRUE(std::signbit(xs[1]));
+    EXPECT_EQ(xs[2], 1e300);
+    EXPECT_EQ(xs[3], -std::numeric_limits<double>::infinity());
+    EXPECT_EQ(r.bytes("text"), std::string("a\0b", 3));
+    std::mt19937_64 rng, want(7);
+    want.discard(5);
+    r.engine("rng", rng);
+    EXPECT_EQ(rng, want);
+    EXPECT_NO_THROW(r.finish());
+  }
+}
+
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const ValueError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(StateStream, WrongFieldKindOrCountIsNamed) {
+  const StateWriter w = sample();
+  EXPECT_EQ(error_of([&] { StateReader(w.data(), "ckpt").u64("steps"); }),
+            "ckpt: expected field 'steps', found 'count'");
+  EXPECT_EQ(error_of([&] { StateReader(w.data(), "ckpt").f64("count"); }),
+            "ckpt: field 'count' has the wrong kind");
+  EXPECT_EQ(error_of([&] {
+              StateReader r(w.data(), "ckpt");
+              r.u64("count"), r.f64("nan"), r.f64("tiny");
+              std::vector<double> three(3);
+              r.f64s("xs", three);
+            }),
+            "ckpt: field 'xs' holds 4 numbers, this run needs 3");
+  EXPECT_EQ(error_of([&] {
+              StateReader r(w.data(), "ckpt");
+              r.u64("count");
+              r.finish();
+            }).substr(0, 6),
+            "ckpt: ");
+}
+
+// Every prefix of a valid stream is refused with a message, never read past its end.
+TEST(StateStream, EveryTruncationIsRefused) {
+  const std::string full = sample().data();
+  for (std::size_t n = 0; n < full.size(); ++n) {
+    StateReader r(full.substr(0, n), "cut");
+    const std::string e = error_of([&] {
+      r.u64("count"), r.f64("nan"), r.f64("tiny");
+      std::vector<double> xs(4);
+      r.f64s("xs", xs);
+      r.bytes("text");
+      std::mt19937_64 rng;
+      r.engine("rng", rng);
+      r.finish();
+    });
+    EXPECT_NE(e, "(no error)") << "prefix of " << n << " bytes";
+    EXPECT_EQ(e.substr(0, 5), "cut: ") << e;
+  }
+}
+
+TEST(StateStream, BadHexIsRefused) {
+  EXPECT_EQ(error_of([] { StateReader::from_text("abc", "meta"); }), "meta: hex text of odd length 3");
+  EXPECT_EQ(error_of([] { StateReader::from_text("00zz", "meta"); }), "meta: not hex at character 2");
+}
+
+TEST(StateStream, EngineFieldMustHoldAnEngine) {
+  StateWriter w;
+  w.bytes("rng", "not numbers");
+  StateReader r(w.data(), "ckpt");
+  std::mt19937_64 rng(3), before(3);
+  EXPECT_EQ(error_of([&] { r.engine("rng", rng); }), "ckpt: field 'rng' is not an engine state");
+  EXPECT_EQ(rng, before);  // untouched
+}
+
+}  // namespace
+}  // namespace odm::io

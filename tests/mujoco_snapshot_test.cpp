@@ -1,0 +1,117 @@
+// MuJoCo snapshots (MujocoEnv::save_snapshot/load_snapshot): a copy restored into a freshly
+// loaded environment continues bit for bit, for every Gymnasium body (Euler and RK4, contacts,
+// contact forces in the observation and reward) and a Unimal body (its start height lives in the
+// task); so does a VectorEnv of copies. Another body's snapshot is refused by name.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "odm/env/vector_env.hpp"
+#include "odm_mujoco/bodies.hpp"
+#include "odm_mujoco/unimal.hpp"
+
+namespace odm::mujoco {
+namespace {
+
+std::vector<double> action_at(int t, Index na) {
+  std::vector<double> a(static_cast<std::size_t>(na));
+  for (Index i = 0; i < na; ++i) a[std::size_t(i)] = 0.9 * std::sin(0.37 * t + 1.3 * double(i));
+  return a;
+}
+
+// The next `steps` steps: observation, reward and flags; an ended episode restarts with seed t.
+std::vector<double> trace(MujocoEnv& env, int from, int steps) {
+  std::vector<double> out;
+  const Index na = env.morphology().flat_action_size();
+  for (int t = from; t < from + steps; ++t) {
+    const env::Step& s = env.step(action_at(t, na));
+    out.insert(out.end(), s.observation.flat.data(), s.observation.flat.data() + s.observation.flat.size());
+    out.push_back(s.reward);
+    out.push_back(s.terminated);
+    out.push_back(s.truncated);
+    if (s.done()) env.reset(std::uint64_t(t));
+  }
+  return out;
+}
+
+bool bit_equal(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+void expect_restores(MujocoEnv a, MujocoEnv b, int before) {
+  a.reset(3);
+  trace(a, 0, before);
+  io::StateWriter w;
+  a.save_snapshot(w);
+  const std::vector<double> want = trace(a, before, 60);
+  b.reset(77);  // somewhere else first
+  trace(b, 0, 5);
+  io::StateReader r(w.data(), "snapshot");
+  b.load_snapshot(r);
+  r.finish();
+  EXPECT_TRUE(bit_equal(trace(b, before, 60), want));
+}
+
+TEST(MujocoSnapshot, EveryGymBodyContinuesBitForBit) {
+  for (const char* name : gym_task_names()) {
+    SCOPED_TRACE(name);
+    expect_restores(make_gym_env(name), make_gym_env(name), 23);
+    expect_restores(make_gym_env(name), make_gym_env(name), 0);  // straight after reset
+  }
+}
+
+TEST(MujocoSnapshot, UnimalBodyContinuesBitForBit) {
+  const std::filesystem::path file = std::filesystem::path(ODM_DATA_DIR) /
+                                     "unimal-100/xml/floor-1409-0-12-01-12-30-07.xml";
+  if (!std::filesystem::exists(file))
+    GTEST_SKIP() << "no " << file << " (configure with -DODM_DATA_DIR=<folder holding unimal-100/>)";
+  expect_restores(make_unimal_env(file), make_unimal_env(file), 31);
+}
+
+TEST(MujocoSnapshot, VectorEnvOfCopiesContinuesBitForBit) {
+  env::VectorEnv<MujocoEnv> a(gym_env_factory("ant"), 3, 2), b(gym_env_factory("ant"), 3, 1);
+  env::RowMatrix<double> act(3, 8);
+  auto run = [&](env::VectorEnv<MujocoEnv>& v, int from, int steps) {
+    std::vector<double> out;
+    for (int t = from; t < from + steps; ++t) {
+      for (Index i = 0; i < act.size(); ++i) act.data()[i] = std::cos(0.21 * t + double(i));
+      v.step(act);
+      out.insert(out.end(), v.flat_observations().data(),
+                 v.flat_observations().data() + v.flat_observations().size());
+      out.insert(out.end(), v.rewards().data(), v.rewards().data() + v.rewards().size());
+    }
+    return out;
+  };
+  a.reset(5);
+  run(a, 0, 40);
+  io::StateWriter w;
+  a.save_snapshot(w);
+  const std::vector<double> want = run(a, 40, 80);
+  io::StateReader r(w.data(), "snapshot");
+  b.load_snapshot(r);
+  r.finish();
+  EXPECT_TRUE(bit_equal(run(b, 40, 80), want));
+}
+
+TEST(MujocoSnapshot, AnotherBodyIsRefusedByName) {
+  MujocoEnv hopper = make_gym_env("hopper"), ant = make_gym_env("ant");
+  hopper.reset(0);
+  io::StateWriter w;
+  hopper.save_snapshot(w);
+  io::StateReader r(w.data(), "snapshot");
+  try {
+    ant.load_snapshot(r);
+    FAIL() << "no error";
+  } catch (const ValueError& e) {
+    EXPECT_STREQ(e.what(), "snapshot: a snapshot of body 'hopper', this copy is 'ant'");
+  }
+  MujocoEnv fresh = make_gym_env("hopper");
+  EXPECT_THROW(fresh.save_snapshot(w), UsageError);  // not inside an episode
+}
+
+}  // namespace
+}  // namespace odm::mujoco

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# A run resumed from a periodic checkpoint ends exactly where the uninterrupted run ends: the two
+# final checkpoint files are byte for byte equal (parameters, Adam moments, normalisers, PPO and
+# environment state). Usage: resume_is_exact.sh <path to odm> <scratch dir> <body> <steps> <from>
+set -euo pipefail
+odm="$1" dir="$2" body="$3" steps="$4" from="$5"
+rm -rf "$dir"
+"$odm" train --body "$body" --steps "$steps" --envs 2 --checkpoint-every "$from" --keep-checkpoints 1 \
+  --out "$dir/full" > "$dir.full.log" 2>&1 || { cat "$dir.full.log"; exit 1; }
+"$odm" train --body "$body" --steps "$steps" --envs 2 --resume "$dir/full/checkpoint-$from.safetensors" \
+  --out "$dir/resumed" | grep -v '^train '
+cmp "$dir/full/checkpoint.safetensors" "$dir/resumed/checkpoint.safetensors" ||
+  { echo "resumed at $from: the final checkpoint differs from the uninterrupted run's"; exit 1; }
+echo "$body resumed at step $from of $steps: final checkpoint identical"
