@@ -90,19 +90,13 @@ class NormalizeObservation {
     requires SnapshottableVector<V>
   {
     inner_.save_snapshot(w);
-    save_vector(w, "normalize_observation.mean", stats_.mean());
-    save_vector(w, "normalize_observation.var", stats_.var());
-    w.f64("normalize_observation.count", stats_.count());
+    stats_.save(w, "normalize_observation");
   }
   void load_snapshot(io::StateReader& r)
     requires SnapshottableVector<V>
   {
     inner_.load_snapshot(r);
-    RunningMeanStd::State s{Eigen::VectorXd(stats_.dim()), Eigen::VectorXd(stats_.dim()), 0};
-    load_vector(r, "normalize_observation.mean", s.mean);
-    load_vector(r, "normalize_observation.var", s.var);
-    s.count = r.f64("normalize_observation.count");
-    stats_.load_state(s);
+    stats_.load(r, "normalize_observation");
     const bool training = training_;
     training_ = false;  // rebuild the observations without counting them again
     refresh(false);

@@ -8,10 +8,12 @@
 #pragma once
 
 #include <cmath>
+#include <span>
 #include <string>
 
 #include "odm/core/error.hpp"
 #include "odm/env/morphology.hpp"
+#include "odm/io/state_stream.hpp"
 
 namespace odm::env {
 
@@ -50,6 +52,20 @@ class RunningMeanStd {
   }
 
   State state() const { return {mean_, var_, count_}; }
+
+  // The three numbers as snapshot fields <prefix>.mean, .var, .count (odm/env/snapshot.hpp).
+  void save(io::StateWriter& w, const std::string& prefix) const {
+    w.f64s(prefix + ".mean", std::span<const double>(mean_.data(), std::size_t(dim())));
+    w.f64s(prefix + ".var", std::span<const double>(var_.data(), std::size_t(dim())));
+    w.f64(prefix + ".count", count_);
+  }
+  void load(io::StateReader& r, const std::string& prefix) {
+    State s{Eigen::VectorXd(dim()), Eigen::VectorXd(dim()), 0};
+    r.f64s(prefix + ".mean", std::span<double>(s.mean.data(), std::size_t(dim())));
+    r.f64s(prefix + ".var", std::span<double>(s.var.data(), std::size_t(dim())));
+    s.count = r.f64(prefix + ".count");
+    load_state(s);
+  }
 
   void load_state(const State& s) {
     const std::string who = "odm::env::RunningMeanStd::load_state: ";

@@ -84,20 +84,14 @@ class ScaleReward {
     requires SnapshottableVector<V>
   {
     inner_.save_snapshot(w);
-    save_vector(w, "scale_reward.mean", stats_.mean());
-    save_vector(w, "scale_reward.var", stats_.var());
-    w.f64("scale_reward.count", stats_.count());
+    stats_.save(w, "scale_reward");
     w.f64s("scale_reward.returns", std::span<const double>(returns_.data(), std::size_t(returns_.size())));
   }
   void load_snapshot(io::StateReader& r)
     requires SnapshottableVector<V>
   {
     inner_.load_snapshot(r);
-    RunningMeanStd::State s{Eigen::VectorXd(1), Eigen::VectorXd(1), 0};
-    load_vector(r, "scale_reward.mean", s.mean);
-    load_vector(r, "scale_reward.var", s.var);
-    s.count = r.f64("scale_reward.count");
-    stats_.load_state(s);
+    stats_.load(r, "scale_reward");
     r.f64s("scale_reward.returns", std::span<double>(returns_.data(), std::size_t(returns_.size())));
     rewards_.setZero();
   }
