@@ -106,11 +106,21 @@ TEST(StateStream, BadHexIsRefused) {
 
 TEST(StateStream, EngineFieldMustHoldAnEngine) {
   StateWriter w;
-  w.bytes("rng", "not numbers");
+  w.engine("rng", std::minstd_rand(5));  // one word where mt19937_64 needs 313
   StateReader r(w.data(), "ckpt");
   std::mt19937_64 rng(3), before(3);
   EXPECT_EQ(error_of([&] { r.engine("rng", rng); }), "ckpt: field 'rng' is not an engine state");
   EXPECT_EQ(rng, before);  // untouched
+  StateWriter text;
+  text.bytes("rng", "313 words");
+  EXPECT_EQ(error_of([&] { StateReader(text.data(), "ckpt").engine("rng", rng); }),
+            "ckpt: field 'rng' has the wrong kind");
+}
+
+TEST(StateStream, EngineIsCompact) {
+  StateWriter w;
+  w.engine("rng", std::mt19937_64(1));
+  EXPECT_LT(w.data().size(), 313 * 8 + 32);
 }
 
 }  // namespace

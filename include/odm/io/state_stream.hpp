@@ -42,12 +42,18 @@ class StateWriter {
     raw(std::uint64_t(v.size()));
     out_.append(v);
   }
-  // A standard engine, through its own text form (exact by the standard's definition).
+  // A standard engine, through its own text form (exact by the standard's definition), whose
+  // numbers are stored as 8-byte words: 2.5 KB for an mt19937_64 instead of 6.5 KB of digits.
   template <class Engine>
   void engine(std::string_view name, const Engine& e) {
     std::ostringstream os;
     os << e;
-    bytes(name, os.str());
+    std::istringstream is(os.str());
+    std::vector<std::uint64_t> words;
+    for (std::uint64_t w; is >> w;) words.push_back(w);
+    tag(name, 'e');
+    raw(std::uint64_t(words.size()));
+    for (std::uint64_t w : words) raw(w);
   }
 
   const std::string& data() const { return out_; }
@@ -117,7 +123,12 @@ class StateReader {
   }
   template <class Engine>
   void engine(std::string_view name, Engine& e) {
-    std::istringstream is(bytes(name));
+    expect(name, 'e');
+    const std::uint64_t n = raw(name);
+    if (n > (in_.size() - at_) / 8) truncated(name);
+    std::string text;
+    for (std::uint64_t i = 0; i < n; ++i) text += std::to_string(raw(name)) + ' ';
+    std::istringstream is(text);
     Engine read;
     is >> read;
     if (is.fail()) throw ValueError(what_ + ": field '" + std::string(name) + "' is not an engine state");
