@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# Results (issue 5, item 5): PPO-MLP for 1M environment steps on the MuJoCo bodies, seed 0, then
-# 100 deterministic evaluation episodes; writes docs/results/<body>.{summary,svg} and rebuilds the
-# table in docs/results.md (scripts/results_table.py) beside rl-baselines3-zoo's and CleanRL's
-# figures. Settings per body: scripts/results/<body>.cfg (each file says where it comes from).
+# Results (issue 5, item 5): PPO-MLP for 1M environment steps on the MuJoCo bodies, seeds 0 1 2,
+# each followed by 100 deterministic evaluation episodes; writes docs/results/<run>.s<seed>.
+# {summary,svg} and rebuilds the table in docs/results.md (scripts/results_table.py) beside
+# rl-baselines3-zoo's and CleanRL's figures. Settings per run: scripts/results/<run>.cfg (each
+# file says where it comes from; a line "# results-body: NAME" picks a body other than the run
+# name's first part, "# results-envs: N" another number of environment copies than 2).
 #
 #   scripts/results.sh                      hopper walker2d halfcheetah ant swimmer, in that order
 #   scripts/results.sh hopper swimmer       only these
-#   scripts/results.sh walker2d-sb3         another setting of a body: scripts/results/walker2d-sb3.cfg
+#   scripts/results.sh walker2d-zoo         another setting of a body: scripts/results/walker2d-zoo.cfg
+#   SEEDS="3 4" scripts/results.sh hopper   more seeds (the table averages every seed it finds)
 #   STEPS=300000 scripts/results.sh hopper  a shorter run (the table then says so)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS=${STEPS:-1000000}
-SEED=${SEED:-0}
+SEEDS=${SEEDS:-0 1 2}
 RUNS=${RUNS:-runs/results}
 bodies=("$@")
 [ ${#bodies[@]} -eq 0 ] && bodies=(hopper walker2d halfcheetah ant swimmer)
@@ -22,15 +25,20 @@ odm=build/release/examples/odm
 mkdir -p docs/results "$RUNS"
 
 for run in "${bodies[@]}"; do
-  body=${run%%-*}  # "walker2d-sb3": body walker2d, settings walker2d-sb3.cfg
   cfg=scripts/results/$run.cfg
   [ -f "$cfg" ] || { echo "results.sh: no settings file $cfg" >&2; exit 2; }
-  out=$RUNS/$run
+  body=$(sed -n 's/^# results-body: *//p' "$cfg")
+  [ -n "$body" ] || body=${run%%-*}  # "walker2d-zoo": body walker2d, settings walker2d-zoo.cfg
+  envs=$(sed -n 's/^# results-envs: *//p' "$cfg")
+  [ -n "$envs" ] || envs=2
+  for SEED in $SEEDS; do
+  name=$run.s$SEED
+  out=$RUNS/$name
   rm -rf "$out"
-  echo "== $run: $STEPS steps, seed $SEED, $cfg"
+  echo "== $run (body $body): $STEPS steps, seed $SEED, $cfg"
   load=$(cut -d" " -f1-3 /proc/loadavg)  # other work on the shared machine slows a run
   start=$(date +%s.%N)
-  "$odm" train --body "$body" --steps "$STEPS" --seed "$SEED" --envs 2 --threads 2 \
+  "$odm" train --body "$body" --steps "$STEPS" --seed "$SEED" --envs "$envs" --threads 2 \
     --config "$cfg" --checkpoint-every 250000 --out "$out" | tee "$out.train.log"
   wall=$(echo "$(date +%s.%N) - $start" | bc)
   "$odm" eval --checkpoint "$out/checkpoint.safetensors" --episodes 100 --seed 12345 | tee "$out.eval.log"
@@ -43,6 +51,7 @@ for run in "${bodies[@]}"; do
     echo "run=$run"
     echo "config=$cfg"
     echo "seed=$SEED"
+    echo "envs=$envs"
     echo "steps=$(echo "$last" | cut -d, -f2)"
     echo "fps=$(echo "$last" | cut -d, -f3)"
     echo "train_seconds=$(echo "$last" | cut -d, -f4)"
@@ -55,8 +64,11 @@ for run in "${bodies[@]}"; do
     echo "eval_length_std=$(echo "$ev" | awk '{print $8}')"
     echo "date=$(date -u +%Y-%m-%dT%H:%MZ)"
     echo "load_before=$load"
-  } > "docs/results/$run.summary"
-  cp "$out/learning_curve.svg" "docs/results/$run.svg"
+  } > "docs/results/$name.summary"
+  cp "$out/learning_curve.svg" "docs/results/$name.svg"
+  # steps and ep_rew_mean of every iteration, for the table's one-figure-per-run plot
+  cut -d, -f2,5 "$out/progress.csv" > "docs/results/$name.curve.csv"
+  done
 done
 python3 scripts/results_table.py docs/results docs/results.md
 echo "wrote docs/results.md"

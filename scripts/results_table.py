@@ -1,9 +1,12 @@
 #!/usr/bin/env python3
-"""Writes docs/results.md from docs/results/<body>.summary files (key=value lines written by
-scripts/results.sh): our PPO-MLP evaluation beside rl-baselines3-zoo's and CleanRL's figures at
-1M steps (FACTS.md), whether the target is met, steps/s and wall time. Bodies without a summary
-are listed as not run."""
+"""Writes docs/results.md from docs/results/<run>.s<seed>.summary files (key=value lines written
+by scripts/results.sh): our PPO-MLP evaluation beside rl-baselines3-zoo's and CleanRL's figures
+at 1M steps (FACTS.md), whether the target is met, steps/s and wall time. A run's row averages
+every seed found for it; each seed is listed below the table. Runs without a summary are listed
+as not run."""
 import os
+import re
+import statistics
 import sys
 
 BODIES = ["hopper", "walker2d", "halfcheetah", "ant", "swimmer"]
@@ -12,6 +15,7 @@ CLEANRL = {"hopper": 2383, "walker2d": 2288, "halfcheetah": 1443}
 # The issue's target: zoo's figure on hopper and walker2d, CleanRL's on the others (zoo's where
 # CleanRL has none).
 TARGET = {b: ZOO[b] if b in ("hopper", "walker2d") else CLEANRL.get(b, ZOO[b]) for b in BODIES}
+SUMMARY = re.compile(r"^(?P<run>.+)\.s(?P<seed>\d+)\.summary$")
 
 
 def read_summary(path):
@@ -24,70 +28,163 @@ def read_summary(path):
     return out
 
 
+def seeds_of(folder):
+    """{run: [(seed, summary), ...]} sorted by seed."""
+    runs = {}
+    for f in sorted(os.listdir(folder)):
+        m = SUMMARY.match(f)
+        if m:
+            runs.setdefault(m["run"], []).append((int(m["seed"]), read_summary(os.path.join(folder, f))))
+    for v in runs.values():
+        v.sort(key=lambda p: p[0])
+    return runs
+
+
+COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"]
+
+
+def read_curve(path):
+    xs, ys = [], []
+    with open(path) as f:
+        next(f)  # header
+        for line in f:
+            x, y = line.strip().split(",")
+            if y not in ("nan", "-nan", ""):
+                xs.append(float(x))
+                ys.append(float(y))
+    return xs, ys
+
+
+def nice_ticks(lo, hi, n=5):
+    span = hi - lo if hi > lo else 1.0
+    step = 10 ** int(f"{span / n:e}".split("e")[1])
+    for m in (1, 2, 5, 10):
+        if span / (m * step) <= n:
+            step *= m
+            break
+    first = int(lo // step) * step
+    return [first + i * step for i in range(int((hi - first) / step) + 2) if lo <= first + i * step <= hi]
+
+
+def plot_run(folder, run, seeds, target, label):
+    """docs/results/<run>.svg: every seed's training curve (ep_rew_mean over the last 100 episodes)
+    and the target as a dashed line; returns the file name, or None without curve data."""
+    curves = []
+    for seed, _ in seeds:
+        path = os.path.join(folder, f"{run}.s{seed}.curve.csv")
+        if os.path.exists(path):
+            curves.append((seed, *read_curve(path)))
+    if not curves:
+        return None
+    W, H, L, R, T, B = 640, 360, 70, 20, 40, 45
+    xmax = max(max(xs) for _, xs, _ in curves)
+    ys_all = [y for _, _, ys in curves for y in ys] + [target]
+    ylo, yhi = min(ys_all + [0.0]), max(ys_all) * 1.05
+    px = lambda x: L + (W - L - R) * x / xmax
+    py = lambda y: H - B - (H - T - B) * (y - ylo) / (yhi - ylo)
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif" font-size="12">',
+           f'<rect width="{W}" height="{H}" fill="white"/>',
+           f'<text x="{W / 2}" y="20" text-anchor="middle" font-size="14">PPO-MLP on {label}: '
+           f'ep_rew_mean (last 100 episodes) per seed</text>']
+    for t in nice_ticks(ylo, yhi):
+        out.append(f'<line x1="{L}" y1="{py(t):.1f}" x2="{W - R}" y2="{py(t):.1f}" stroke="#ddd"/>')
+        out.append(f'<text x="{L - 6}" y="{py(t) + 4:.1f}" text-anchor="end">{t:g}</text>')
+    for t in nice_ticks(0, xmax):
+        out.append(f'<text x="{px(t):.1f}" y="{H - B + 16}" text-anchor="middle">{t / 1e6:g}M</text>')
+    out.append(f'<text x="{(L + W - R) / 2}" y="{H - 8}" text-anchor="middle">environment steps</text>')
+    out.append(f'<line x1="{L}" y1="{py(target):.1f}" x2="{W - R}" y2="{py(target):.1f}" stroke="black" '
+               f'stroke-dasharray="6,4"/>')
+    out.append(f'<text x="{W - R - 4}" y="{py(target) - 5:.1f}" text-anchor="end">target {target}</text>')
+    for k, (seed, xs, ys) in enumerate(curves):
+        c = COLOURS[k % len(COLOURS)]
+        pts = " ".join(f"{px(x):.1f},{py(y):.1f}" for x, y in zip(xs, ys))
+        out.append(f'<polyline fill="none" stroke="{c}" stroke-width="1.5" points="{pts}"/>')
+        out.append(f'<text x="{L + 10}" y="{T + 14 * (k + 1)}" fill="{c}">seed {seed}</text>')
+    out.append(f'<rect x="{L}" y="{T}" width="{W - L - R}" height="{H - T - B}" fill="none" stroke="black"/>')
+    out.append("</svg>")
+    with open(os.path.join(folder, f"{run}.svg"), "w") as f:
+        f.write("\n".join(out) + "\n")
+    return f"{run}.svg"
+
+
 def main(folder, md):
+    found = seeds_of(folder)
     rows, details = [], []
-    # <body>.summary is a body's main run; <body>-<variant>.summary another setting of it (listed
-    # too, never instead).
-    runs = []
+    # <body> is a body's main run; <body>-<variant> another setting of it (listed too, never
+    # instead).
+    order = []
     for b in BODIES:
-        runs.append((b, b))
-        variants = sorted(f[:-len(".summary")] for f in os.listdir(folder)
-                          if f.startswith(b + "-") and f.endswith(".summary"))
-        runs += [(b, v) for v in variants]
-    for b, name in runs:
-        path = os.path.join(folder, name + ".summary")
+        order.append((b, b))
+        order += [(b, r) for r in sorted(found) if r.startswith(b + "-")]
+    for b, run in order:
         zoo, clean = ZOO[b], CLEANRL.get(b)
         clean_text = str(clean) if clean is not None else "-"
-        if not os.path.exists(path):
-            rows.append(f"| {name} | not run | {zoo} | {clean_text} | {TARGET[b]} | not run | - | - |")
+        if run not in found:
+            rows.append(f"| {run} | - | not run | {zoo} | {clean_text} | {TARGET[b]} | not run | - | - |")
             continue
-        s = read_summary(path)
-        mean, std = float(s["eval_return_mean"]), float(s["eval_return_std"])
-        steps = int(s["steps"])
+        seeds = found[run]
+        means = [float(s["eval_return_mean"]) for _, s in seeds]
+        mean = statistics.mean(means)
+        spread = f" +- {statistics.stdev(means):.0f}" if len(means) > 1 else ""
+        per_seed = ", ".join(f"{m:.0f}" for m in means)
         met = "met" if mean >= TARGET[b] else "not met"
-        if steps < 1_000_000:
-            met += f" (only {steps} steps)"
-        wall = float(s["wall_seconds"])
-        rows.append(f"| {name} | {mean:.0f} +- {std:.0f} | {zoo} | {clean_text} | {TARGET[b]} | {met} "
-                    f"| {float(s['fps']):.0f} | {wall:.0f} s |")
-        details.append(
-            f"- {name}: {steps} steps, seed {s['seed']}, settings `{s['config']}`; episode length "
-            f"{float(s['eval_length_mean']):.0f} +- {float(s['eval_length_std']):.0f}; training "
-            f"{float(s['train_seconds']):.1f} s (rollouts {s['rollout_seconds']} s, updates "
-            f"{s['update_seconds']} s), load average before the run {s['load_before']}, "
-            f"{s['date']}; learning curve [results/{name}.svg](results/{name}.svg)")
+        short = [int(s["steps"]) for _, s in seeds if int(s["steps"]) < 1_000_000]
+        if short:
+            met += f" (only {min(short)} steps)"
+        fps = statistics.mean(float(s["fps"]) for _, s in seeds)
+        wall = statistics.mean(float(s["wall_seconds"]) for _, s in seeds)
+        body = seeds[0][1]["body"]
+        name = run if body == run.split("-")[0] else f"{run} (body {body})"
+        figure = plot_run(folder, run, seeds, TARGET[b], name)
+        if figure:
+            name = f"[{name}](results/{figure})"
+        rows.append(f"| {name} | {len(seeds)} | {mean:.0f}{spread} ({per_seed}) | {zoo} | {clean_text} "
+                    f"| {TARGET[b]} | {met} | {fps:.0f} | {wall:.0f} s |")
+        for seed, s in seeds:
+            details.append(
+                f"- {run}, seed {seed}: {float(s['eval_return_mean']):.0f} +- "
+                f"{float(s['eval_return_std']):.0f} over 100 episodes, length "
+                f"{float(s['eval_length_mean']):.0f} +- {float(s['eval_length_std']):.0f}; body "
+                f"{s['body']}, settings `{s['config']}`, {s['steps']} steps; training "
+                f"{float(s['train_seconds']):.1f} s (rollouts {s['rollout_seconds']} s, updates "
+                f"{s['update_seconds']} s), load average before the run {s['load_before']}, "
+                f"{s['date']}; learning curve [results/{run}.s{seed}.svg](results/{run}.s{seed}.svg)")
     throughput = "hopper not run"
-    hopper = os.path.join(folder, "hopper.summary")
-    if os.path.exists(hopper):
-        h = read_summary(hopper)
-        t = float(h["train_seconds"])
-        throughput = (f"hopper: {int(h['steps'])} steps in {t:.1f} s, updates included "
-                      f"({float(h['fps']):.0f} steps/s; rollouts {h['rollout_seconds']} s, updates "
-                      f"{h['update_seconds']} s): {'met' if t < 180 else 'not met'}")
+    if "hopper" in found:
+        parts = []
+        for seed, h in found["hopper"]:
+            t = float(h["train_seconds"])
+            parts.append(f"seed {seed}: {int(h['steps'])} steps in {t:.1f} s ({float(h['fps']):.0f} "
+                         f"steps/s; rollouts {h['rollout_seconds']} s, updates {h['update_seconds']} s)")
+        worst = max(float(h["train_seconds"]) for _, h in found["hopper"])
+        throughput = "; ".join(parts) + f": {'met' if worst < 180 else 'not met'} on every seed"
     text = f"""# Results: PPO-MLP at 1M environment steps
 
-Produced by `scripts/results.sh` (train 1M steps with `odm train --envs 2 --threads 2 --config
-scripts/results/<body>.cfg --seed 0`, then `odm eval --episodes 100` deterministic); this file is
-rewritten by `scripts/results_table.py` from `docs/results/<body>.summary`. Our bodies are our own
-MJCF written from the published Gymnasium v4 facts (examples/mujoco), not Gymnasium's files, so
-the comparison is close but not exact. One seed only; zoo's and CleanRL's figures are their
-published 1M-step results (CleanRL: mean of 3 seeds). Target: at least zoo's figure on hopper and
-walker2d, at least CleanRL's (zoo's where CleanRL has none) on the others.
+Produced by `scripts/results.sh` (for each seed: train 1M steps with `odm train --envs 2 --threads
+2 --config scripts/results/<run>.cfg --seed <seed>`, then `odm eval --episodes 100`
+deterministic); this file is rewritten by `scripts/results_table.py` from
+`docs/results/<run>.s<seed>.summary`. Our bodies are our own MJCF written from the published
+Gymnasium v4 facts (examples/mujoco), not Gymnasium's files, so the comparison is close but not
+exact. zoo's and CleanRL's figures are their published 1M-step results (CleanRL: mean of 3
+seeds). Target: at least zoo's figure on hopper and walker2d, at least CleanRL's (zoo's where
+CleanRL has none) on the others, judged on the mean over our seeds.
 
-Steps/s is environment steps per second over the whole run, updates included (2-core shared
-machine; other engineers' builds ran at the same time, see the load averages below).
+The return column is the mean over seeds of each seed's 100-episode mean, +- the standard
+deviation between seeds, then each seed's mean. Steps/s is environment steps per second over the
+whole run, updates included, averaged over seeds (2-core shared machine; other work ran at the
+same time for some runs, see the load averages below).
 
 A row `<body>-<variant>` is a second setting of that body (`scripts/results/<body>-<variant>.cfg`),
-shown beside the main row, never instead of it (`scripts/results.sh walker2d-sb3 ant-cleanrl
-swimmer-cleanrl` reruns them). One seed each: the spread between seeds of PPO
-on these bodies is large (zoo and CleanRL average several), so a single met/not met is weak
-evidence either way.
+shown beside the main row, never instead of it. The `ant` row runs Ant-v4's default 27
+observations without the contact cost, the task zoo's Ant-v3 figure was measured on in effect
+(its contact forces were zero under mujoco-py 2.x; docs/design/0037); `ant-contact-forces` is
+the paper's 111-observation ant.
 
 Throughput target, 1M hopper steps in under 3 minutes on 2 cores: {throughput}. CleanRL takes
 about 25 minutes per 1M steps on a CPU (FACTS.md). Where the time goes: docs/design/0035.
 
-| body | odm PPO-MLP (100 episodes, mean +- std) | zoo | CleanRL | target | reached? | steps/s | wall |
-|---|---|---|---|---|---|---|---|
+| run | seeds | odm PPO-MLP return (mean of seeds +- between-seed std; per seed) | zoo | CleanRL | target | reached? | steps/s | wall per seed |
+|---|---|---|---|---|---|---|---|---|
 """ + "\n".join(rows) + "\n\n" + "\n".join(details) + "\n"
     with open(md, "w") as f:
         f.write(text)
