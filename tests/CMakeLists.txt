@@ -166,7 +166,7 @@ if(TARGET odm_trainer)
         ${ODM_TRAINER_OUT}/checkpoint.safetensors)
     set_tests_properties(example.odm_checkpoint_holds_normalisers_and_optimizer PROPERTIES
       FIXTURES_REQUIRED odm_trained
-      PASS_REGULAR_EXPRESSION "action_net.weight.*log_std.*optim.log_std.exp_avg_sq.*metadata:.*odm.config.*odm.obs_norm.count odm.obs_norm.mean odm.obs_norm.var.*odm.reward_norm.var.*odm.rng.*obs_norm.mean entries: 11")
+      PASS_REGULAR_EXPRESSION "action_net.weight.*log_std.*optim.log_std.exp_avg_sq.*metadata:.*odm.config.*odm.obs_norm.count odm.obs_norm.mean odm.obs_norm.var.*odm.reward_norm.var.*odm.rng odm.run_state.*obs_norm.mean entries: 11")
   endif()
   add_test(NAME example.odm_eval_random COMMAND odm_trainer eval --algo random --body reacher3 --episodes 8)
   set_tests_properties(example.odm_eval_random PROPERTIES
