@@ -18,7 +18,9 @@
 // (ODM_TRAINER_MUJOCO), the Gymnasium v4 MuJoCo bodies by name and Unimal MJCF files (--unimal).
 // The train/eval code is templated on the environment type; with_body() dispatches once on the
 // name, so there are two instantiations (PlanarReacher, MujocoEnv) and no per-step indirection.
+#include <cctype>
 #include <csignal>
+#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -178,6 +180,33 @@ void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Env
   std::filesystem::rename(tmp, path);
 }
 
+// Continues <out>/progress.csv for a resumed run: the header, then the rows up to the checkpoint's
+// iteration (rows a run wrote after its last checkpoint, before it died, are dropped: the resumed
+// run does those iterations again); their points start the learning curve.
+void continue_log(const std::filesystem::path& file, const char* header, long iteration,
+                  std::vector<double>& xs, std::vector<double>& ys) {
+  std::vector<std::string> kept;
+  std::ifstream in(file);
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || !std::isdigit(static_cast<unsigned char>(line[0]))) continue;  // header
+    std::vector<std::string> f;
+    std::stringstream fields(line);
+    for (std::string x; std::getline(fields, x, ',');) f.push_back(x);
+    if (f.size() < 5 || std::stol(f[0]) > iteration) continue;
+    kept.push_back(line);
+    const double r = std::strtod(f[4].c_str(), nullptr);
+    if (std::isfinite(r)) xs.push_back(std::strtod(f[1].c_str(), nullptr)), ys.push_back(r);
+  }
+  in.close();
+  const auto tmp = file.string() + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << header << "\n";
+    for (const std::string& line : kept) out << line << "\n";
+  }
+  std::filesystem::rename(tmp, file);
+}
+
 const char* kColumns =
     "time/iterations,time/total_timesteps,time/fps,time/time_elapsed,rollout/ep_rew_mean,"
     "rollout/ep_len_mean,train/approx_kl,train/clip_fraction,train/clip_range,"
@@ -248,6 +277,7 @@ int train(int argc, char** argv) {
         return text;
       };
       std::ofstream csv;
+      std::vector<double> xs, ys;  // the learning curve: (steps, ep_rew_mean)
       if (!resume.empty()) {
         io::load_checkpoint<float>(resume, policy, ppo.optimizer());
         envs.obs.load_state(normaliser_state(resumed, "odm.obs_norm"));
@@ -269,6 +299,7 @@ int train(int argc, char** argv) {
                         std::stol(need(resumed, "odm.n_updates", resume)));
           std::istringstream(need(resumed, "odm.rng", resume)) >> ppo.rng();
         }
+        continue_log(dir / "progress.csv", kColumns, ppo.iteration(), xs, ys);
         csv.open(dir / "progress.csv", std::ios::app);
         std::printf("resumed %s at step %ld (%s)\n", resume.c_str(), ppo.timesteps(),
                     exact ? "run state restored: continues exactly"
@@ -282,7 +313,6 @@ int train(int argc, char** argv) {
       std::signal(SIGINT, on_interrupt);
       const long first = ppo.timesteps();  // 0, or where a resumed run stood
       io::Progress progress(std::max(steps - first, 1L), "train", 1.0);
-      std::vector<double> xs, ys;
       long next_checkpoint = (ppo.timesteps() / every + 1) * every;
       bool interrupted = false;
       double rollout_seconds = 0, update_seconds = 0;

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # A run resumed from a periodic checkpoint ends exactly where the uninterrupted run ends: the two
 # final checkpoint files are byte for byte equal (parameters, Adam moments, normalisers, PPO and
-# environment state). Usage: resume_is_exact.sh <path to odm> <scratch dir> <body> <steps> <from>
+# environment state). Resumed in the run's own folder, as after a crash, the rows written after
+# that checkpoint are dropped and done again: progress.csv ends as the uninterrupted run's.
+# Usage: resume_is_exact.sh <path to odm> <scratch dir> <body> <steps> <from>
 set -euo pipefail
 odm="$1" dir="$2" body="$3" steps="$4" from="$5"
 rm -rf "$dir"
@@ -11,4 +13,12 @@ rm -rf "$dir"
   --out "$dir/resumed" | grep -v '^train '
 cmp "$dir/full/checkpoint.safetensors" "$dir/resumed/checkpoint.safetensors" ||
   { echo "resumed at $from: the final checkpoint differs from the uninterrupted run's"; exit 1; }
-echo "$body resumed at step $from of $steps: final checkpoint identical"
+cp -r "$dir/full" "$dir/crashed"  # as if the run died after its last row, long after $from
+"$odm" train --body "$body" --steps "$steps" --envs 2 --resume "$dir/crashed/checkpoint-$from.safetensors" \
+  --out "$dir/crashed" > "$dir.crashed.log" 2>&1 || { cat "$dir.crashed.log"; exit 1; }
+cmp "$dir/full/checkpoint.safetensors" "$dir/crashed/checkpoint.safetensors" ||
+  { echo "resumed in place at $from: the final checkpoint differs"; exit 1; }
+diff <(cut -d, -f1,2,5- "$dir/full/progress.csv") <(cut -d, -f1,2,5- "$dir/crashed/progress.csv") ||
+  { echo "resumed in place: progress.csv differs from the uninterrupted run's"; exit 1; }
+head -n 1 "$dir/resumed/progress.csv" | grep -q '^time/iterations,' || { echo "no header in the resumed folder's progress.csv"; exit 1; }
+echo "$body resumed at step $from of $steps: final checkpoint identical, progress.csv continued"
