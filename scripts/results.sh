@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Results (issue 5, item 5): PPO-MLP for 1M environment steps on the MuJoCo bodies, seeds 0 1 2,
+# Results (issue 5, item 5): PPO-MLP for 1M environment steps on the MuJoCo bodies, seeds 0-4,
 # each followed by 100 deterministic evaluation episodes; writes docs/results/<run>.s<seed>.
 # {summary,svg} and rebuilds the table in docs/results.md (scripts/results_table.py) beside
 # rl-baselines3-zoo's and CleanRL's figures. Settings per run: scripts/results/<run>.cfg (each
@@ -9,12 +9,12 @@
 #   scripts/results.sh                      hopper walker2d halfcheetah ant swimmer, in that order
 #   scripts/results.sh hopper swimmer       only these
 #   scripts/results.sh walker2d-zoo         another setting of a body: scripts/results/walker2d-zoo.cfg
-#   SEEDS="3 4" scripts/results.sh hopper   more seeds (the table averages every seed it finds)
+#   SEEDS="5 6" scripts/results.sh hopper   more seeds (the table averages every seed it finds)
 #   STEPS=300000 scripts/results.sh hopper  a shorter run (the table then says so)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 STEPS=${STEPS:-1000000}
-SEEDS=${SEEDS:-0 1 2}
+SEEDS=${SEEDS:-0 1 2 3 4}
 RUNS=${RUNS:-runs/results}
 bodies=("$@")
 [ ${#bodies[@]} -eq 0 ] && bodies=(hopper walker2d halfcheetah ant swimmer)

@@ -84,8 +84,8 @@ def plot_run(folder, run, seeds, target, label):
     py = lambda y: H - B - (H - T - B) * (y - ylo) / (yhi - ylo)
     out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" font-family="sans-serif" font-size="12">',
            f'<rect width="{W}" height="{H}" fill="white"/>',
-           f'<text x="{W / 2}" y="20" text-anchor="middle" font-size="14">PPO-MLP on {label}: '
-           f'ep_rew_mean (last 100 episodes) per seed</text>']
+           f'<text x="{W / 2}" y="20" text-anchor="middle" font-size="13">PPO-MLP, {label}: '
+           f'training ep_rew_mean per seed</text>']
     for t in nice_ticks(ylo, yhi):
         out.append(f'<line x1="{L}" y1="{py(t):.1f}" x2="{W - R}" y2="{py(t):.1f}" stroke="#ddd"/>')
         out.append(f'<text x="{L - 6}" y="{py(t) + 4:.1f}" text-anchor="end">{t:g}</text>')
@@ -165,8 +165,8 @@ Produced by `scripts/results.sh` (for each seed: train 1M steps with `odm train 
 deterministic); this file is rewritten by `scripts/results_table.py` from
 `docs/results/<run>.s<seed>.summary`. Our bodies are our own MJCF written from the published
 Gymnasium v4 facts (examples/mujoco), not Gymnasium's files, so the comparison is close but not
-exact. zoo's and CleanRL's figures are their published 1M-step results (CleanRL: mean of 3
-seeds). Target: at least zoo's figure on hopper and walker2d, at least CleanRL's (zoo's where
+exact. zoo's and CleanRL's figures are their published 1M-step results (zoo's: one run each,
+"not a quantitative benchmark" by its own note; CleanRL's: mean of 3 seeds). Target: at least zoo's figure on hopper and walker2d, at least CleanRL's (zoo's where
 CleanRL has none) on the others, judged on the mean over our seeds.
 
 The return column is the mean over seeds of each seed's 100-episode mean, +- the standard
