@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "odm/env/clip_action.hpp"
 #include "odm/env/normalize_observation.hpp"
 #include "odm/env/planar_reacher.hpp"
 #include "odm/env/record_episode_statistics.hpp"
@@ -22,6 +23,7 @@ namespace {
 
 using Body = RecordEpisodeStatistics<TimeLimit<PlanarReacher>>;
 static_assert(Snapshottable<Body>);
+static_assert(Snapshottable<ClipAction<Body>>);  // every wrapper passes snapshots through
 
 struct Stack {
   Stack(Index copies, int threads, Index links = 3)

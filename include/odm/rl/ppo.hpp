@@ -151,11 +151,7 @@ class Ppo {
   // logs). The environment is reset with seed + iteration at the next iterate(): episodes that
   // were in flight when the checkpoint was written start again.
   void resume_at(long iteration, long timesteps, long n_updates) {
-    if (iteration < 0 || timesteps < 0 || n_updates < 0)
-      throw ValueError("odm::rl::Ppo::resume_at: negative counters");
-    iteration_ = iteration;
-    timesteps_ = timesteps_at_start_ = timesteps;
-    n_updates_ = n_updates;
+    set_counters(iteration, timesteps, n_updates);
     seed_ += std::uint64_t(iteration);
   }
 
@@ -179,7 +175,13 @@ class Ppo {
   void load_state(io::StateReader& r, bool environment_restored) {
     const long iteration = long(r.u64("ppo.iteration")), timesteps = long(r.u64("ppo.timesteps"));
     const long n_updates = long(r.u64("ppo.n_updates"));
-    resume_at(iteration, timesteps, n_updates);
+    if (environment_restored) {
+      set_counters(iteration, timesteps, n_updates);
+      started_ = true;  // no reset at the next iterate(): the environment is where it was
+      start_time_ = std::chrono::steady_clock::now();
+    } else {
+      resume_at(iteration, timesteps, n_updates);
+    }
     episodes_ = long(r.u64("ppo.episodes"));
     r.engine("ppo.rng", rng_);
     recent_next_ = std::size_t(r.u64("ppo.recent_next"));
@@ -189,11 +191,6 @@ class Ppo {
     for (std::size_t k = 0; k < recent_count_; ++k) {
       recent_[k].episode_return = r.f64("ppo.recent_return");
       recent_[k].length = Index(r.u64("ppo.recent_length"));
-    }
-    if (environment_restored) {
-      seed_ -= std::uint64_t(iteration);  // resume_at's reseed is for a reset we now skip
-      started_ = true;
-      start_time_ = std::chrono::steady_clock::now();
     }
   }
 
@@ -207,6 +204,14 @@ class Ppo {
 
  private:
   static constexpr std::size_t kRecentEpisodes = 100;  // SB3's ep_info_buffer
+
+  void set_counters(long iteration, long timesteps, long n_updates) {
+    if (iteration < 0 || timesteps < 0 || n_updates < 0)
+      throw ValueError("odm::rl::Ppo::resume_at: negative counters");
+    iteration_ = iteration;
+    timesteps_ = timesteps_at_start_ = timesteps;
+    n_updates_ = n_updates;
+  }
 
   static PpoConfig validated(PpoConfig c) {
     c.validate();
