@@ -128,7 +128,9 @@ TEST(EnvSnapshot, AnotherLayoutIsRefusedByName) {
   Stack fewer(3, 1);
   EXPECT_EQ(error_of(fewer, w), "snapshot: saved with 4 environment copies, this run has 3");
   Stack longer_arm(4, 1, 5);
-  EXPECT_EQ(error_of(longer_arm, w), "snapshot: field 'reacher.q' holds 3 numbers, this run needs 5");
+  EXPECT_EQ(error_of(longer_arm, w),
+            "snapshot: a snapshot of body 'planar_reacher3_passive_wrist', this one is "
+            "'planar_reacher5_passive_wrist'");
 }
 
 TEST(EnvSnapshot, NeedsARunningEnvironment) {

@@ -72,12 +72,25 @@ TEST(StateStream, WrongFieldKindOrCountIsNamed) {
               r.f64s("xs", three);
             }),
             "ckpt: field 'xs' holds 4 numbers, this run needs 3");
-  EXPECT_EQ(error_of([&] {
-              StateReader r(w.data(), "ckpt");
-              r.u64("count");
-              r.finish();
-            }).substr(0, 6),
-            "ckpt: ");
+  const std::string rest = error_of([&] {
+    StateReader r(w.data(), "ckpt");
+    r.u64("count");
+    r.finish();
+  });
+  EXPECT_EQ(rest.substr(rest.find(" bytes left")),
+            " bytes left after the last field (written by a different run layout?)");
+}
+
+TEST(StateStream, CountsOutsideTheirRangeAreNamed) {
+  StateWriter w;
+  w.u64("steps", 1000);
+  w.u64("huge", ~std::uint64_t(0));
+  StateReader r(w.data(), "ckpt");
+  EXPECT_EQ(error_of([&] { r.count("steps", 999); }), "ckpt: field 'steps' is 1000, outside [0, 999]");
+  StateReader ok(w.data(), "ckpt");
+  EXPECT_EQ(ok.count("steps", 1000), 1000);
+  EXPECT_EQ(error_of([&] { ok.count("huge", std::int64_t(1) << 62); }),
+            "ckpt: field 'huge' is 18446744073709551615, outside [0, 4611686018427387904]");
 }
 
 // Every prefix of a valid stream is refused with a message, never read past its end.
@@ -106,8 +119,14 @@ TEST(StateStream, BadHexIsRefused) {
 
 TEST(StateStream, EngineFieldMustHoldAnEngine) {
   StateWriter w;
-  w.engine("rng", std::minstd_rand(5));  // one word where mt19937_64 needs 313
-  StateReader r(w.data(), "ckpt");
+  w.engine("rng", std::mt19937_64(5));
+  // Keep one word of the 313: the field says so consistently, but it is no engine state.
+  std::string data = w.data();
+  const std::size_t count_at = 8 + 3 + 1;  // name length, "rng", kind
+  data[count_at] = 1;
+  for (int i = 1; i < 8; ++i) data[count_at + std::size_t(i)] = 0;
+  data.resize(count_at + 8 + 8);
+  StateReader r(data, "ckpt");
   std::mt19937_64 rng(3), before(3);
   EXPECT_EQ(error_of([&] { r.engine("rng", rng); }), "ckpt: field 'rng' is not an engine state");
   EXPECT_EQ(rng, before);  // untouched

@@ -4,6 +4,7 @@
 // task); so does a VectorEnv of copies. Another body's snapshot is refused by name.
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -95,6 +96,45 @@ TEST(MujocoSnapshot, VectorEnvOfCopiesContinuesBitForBit) {
   b.load_snapshot(r);
   r.finish();
   EXPECT_TRUE(bit_equal(run(b, 40, 80), want));
+}
+
+// Overwrites the first 8-byte value of a named field in a snapshot stream.
+std::string patched(std::string data, const std::string& field, std::uint64_t bits) {
+  const std::size_t at = data.find(field);
+  EXPECT_NE(at, std::string::npos) << field;
+  std::size_t v = at + field.size() + 1;  // after the name and the kind byte
+  if (data[at + field.size()] == 'D') v += 8;  // a vector: skip its count
+  for (int i = 0; i < 8; ++i) data[v + std::size_t(i)] = char((bits >> (8 * i)) & 0xff);
+  return data;
+}
+
+// Well-formed fields with hostile values: refused by name, never loaded as something else (MuJoCo
+// itself would reset a NaN state silently during the replay).
+TEST(MujocoSnapshot, HostileValuesAreRefused) {
+  MujocoEnv a = make_gym_env("hopper");
+  a.reset(1);
+  trace(a, 0, 10);
+  io::StateWriter w;
+  a.save_snapshot(w);
+  auto error_of = [](const std::string& data) {
+    MujocoEnv b = make_gym_env("hopper");
+    io::StateReader r(data, "snapshot");
+    try {
+      b.load_snapshot(r);
+    } catch (const ValueError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_EQ(error_of(patched(w.data(), "mujoco.qpos", std::bit_cast<std::uint64_t>(std::nan("")))),
+            "snapshot: the snapshot of 'hopper' holds a NaN, infinity or value beyond mjMAXVAL");
+  EXPECT_EQ(error_of(patched(w.data(), "mujoco.qvel", std::bit_cast<std::uint64_t>(1e20))),
+            "snapshot: the snapshot of 'hopper' holds a NaN, infinity or value beyond mjMAXVAL");
+  EXPECT_EQ(error_of(patched(w.data(), "mujoco.steps", ~std::uint64_t(0))),
+            "snapshot: field 'mujoco.steps' is 18446744073709551615, outside [0, 999]");
+  EXPECT_EQ(error_of(patched(w.data(), "mujoco.call", 7)),
+            "snapshot: field 'mujoco.call' is 7, not 1 (reset) or 2 (step)");
+  EXPECT_EQ(error_of(w.data()), "(no error)");  // the control: unpatched, it loads
 }
 
 TEST(MujocoSnapshot, AnotherBodyIsRefusedByName) {

@@ -18,9 +18,8 @@
 // (ODM_TRAINER_MUJOCO), the Gymnasium v4 MuJoCo bodies by name and Unimal MJCF files (--unimal).
 // The train/eval code is templated on the environment type; with_body() dispatches once on the
 // name, so there are two instantiations (PlanarReacher, MujocoEnv) and no per-step indirection.
-#include <cctype>
+#include <charconv>
 #include <csignal>
-#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -185,17 +184,34 @@ void save(const std::filesystem::path& path, Policy& policy, Ppo& ppo, const Env
 // run does those iterations again); their points start the learning curve.
 void continue_log(const std::filesystem::path& file, const char* header, long iteration,
                   std::vector<double>& xs, std::vector<double>& ys) {
+  // A whole field as a number; a row that is not one is an error naming the line.
+  auto number = [&](const std::string& f, std::size_t line, auto& out) {
+    const auto r = std::from_chars(f.data(), f.data() + f.size(), out);
+    if (r.ec != std::errc() || r.ptr != f.data() + f.size())
+      throw std::invalid_argument(file.string() + ":" + std::to_string(line) + ": '" + f +
+                                  "' is not a number; fix or remove the row to resume");
+  };
   std::vector<std::string> kept;
   std::ifstream in(file);
+  std::size_t line_no = 0;
   for (std::string line; std::getline(in, line);) {
-    if (line.empty() || !std::isdigit(static_cast<unsigned char>(line[0]))) continue;  // header
+    ++line_no;
+    if (line.empty() || line.starts_with("time/")) continue;  // the header
     std::vector<std::string> f;
     std::stringstream fields(line);
     for (std::string x; std::getline(fields, x, ',');) f.push_back(x);
-    if (f.size() < 5 || std::stol(f[0]) > iteration) continue;
+    if (f.size() < 5)
+      throw std::invalid_argument(file.string() + ":" + std::to_string(line_no) + ": " +
+                                  std::to_string(f.size()) + " columns, not a progress row");
+    long it = 0;
+    double steps = 0, ret = 0;
+    number(f[0], line_no, it);
+    number(f[1], line_no, steps);
+    if (it > iteration) continue;
     kept.push_back(line);
-    const double r = std::strtod(f[4].c_str(), nullptr);
-    if (std::isfinite(r)) xs.push_back(std::strtod(f[1].c_str(), nullptr)), ys.push_back(r);
+    if (f[4] == "nan" || f[4] == "-nan") continue;  // no episode had ended yet
+    number(f[4], line_no, ret);
+    xs.push_back(steps), ys.push_back(ret);
   }
   in.close();
   const auto tmp = file.string() + ".tmp";

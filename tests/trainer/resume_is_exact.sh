@@ -21,4 +21,11 @@ cmp "$dir/full/checkpoint.safetensors" "$dir/crashed/checkpoint.safetensors" ||
 diff <(cut -d, -f1,2,5- "$dir/full/progress.csv") <(cut -d, -f1,2,5- "$dir/crashed/progress.csv") ||
   { echo "resumed in place: progress.csv differs from the uninterrupted run's"; exit 1; }
 head -n 1 "$dir/resumed/progress.csv" | grep -q '^time/iterations,' || { echo "no header in the resumed folder's progress.csv"; exit 1; }
+cp -r "$dir/full" "$dir/badlog"  # a damaged log is named, not half-read
+sed -i '3s/^[0-9]*/12abc/' "$dir/badlog/progress.csv"
+status=0
+"$odm" train --body "$body" --steps "$steps" --envs 2 --resume "$dir/badlog/checkpoint-$from.safetensors" \
+  --out "$dir/badlog" > "$dir.badlog.log" 2>&1 || status=$?
+[ "$status" -ne 0 ] || { echo "a damaged progress.csv was accepted"; exit 1; }
+grep -q "progress.csv:3: '12abc' is not a number" "$dir.badlog.log" || { cat "$dir.badlog.log"; exit 1; }
 echo "$body resumed at step $from of $steps: final checkpoint identical, progress.csv continued"

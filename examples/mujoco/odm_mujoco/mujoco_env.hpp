@@ -144,10 +144,14 @@ class MujocoEnv {
                        morphology_.name + "'");
     running_ = false;
     r.engine("mujoco.rng", rng_);
-    steps_ = Index(r.u64("mujoco.steps"));
+    steps_ = r.count("mujoco.steps", task_->max_steps() - 1);  // inside an episode
     return_ = r.f64("mujoco.return");
     last_call_.load(r);
     task_->load_state(r);
+    // MuJoCo would reset a bad state silently during the replay: refuse it by name instead.
+    if (!last_call_.finite())
+      throw ValueError(r.what() + ": the snapshot of '" + morphology_.name +
+                       "' holds a NaN, infinity or value beyond mjMAXVAL");
     const mjModel* m = model_.get();
     mjData* d = data_.get();
     try {
@@ -158,6 +162,10 @@ class MujocoEnv {
       } else {
         for (int w : kFailureWarnings) d->warning[w].number = 0;
         mj_step(m, d);
+        for (int w : kFailureWarnings)
+          if (d->warning[w].number > 0)
+            throw ValueError(r.what() + ": replaying the snapshot of '" + morphology_.name +
+                             "' makes MuJoCo warn (" + std::to_string(w) + "): not a state this run reached");
       }
       if (task_->needs_contact_forces()) mj_rnePostConstraint(m, d);
     } catch (const SimulatorError& e) {
@@ -229,6 +237,15 @@ class MujocoEnv {
       std::copy_n(mocap_pos.data(), 3 * m->nmocap, d->mocap_pos);
       std::copy_n(mocap_quat.data(), 4 * m->nmocap, d->mocap_quat);
       std::copy_n(userdata.data(), m->nuserdata, d->userdata);
+    }
+    bool finite() const {
+      auto ok = [](const std::vector<double>& v) {
+        return std::all_of(v.begin(), v.end(),
+                           [](double x) { return std::isfinite(x) && std::abs(x) <= mjMAXVAL; });
+      };
+      return std::isfinite(time) && ok(qpos) && ok(qvel) && ok(act) && ok(qacc_warmstart) &&
+             ok(ctrl) && ok(qfrc_applied) && ok(xfrc_applied) && ok(mocap_pos) && ok(mocap_quat) &&
+             ok(userdata);
     }
     void save(io::StateWriter& w) const {
       w.u64("mujoco.call", std::uint64_t(call));

@@ -164,6 +164,7 @@ class PlanarReacher {
   void save_snapshot(io::StateWriter& w) const {
     if (!started_ || ended_)
       throw UsageError("odm::env::PlanarReacher::save_snapshot: only inside an episode");
+    w.bytes("reacher.body", morph_.name);
     w.engine("reacher.rng", rng_);
     save_vector(w, "reacher.q", q_);
     save_vector(w, "reacher.qvel", qvel_);
@@ -171,11 +172,16 @@ class PlanarReacher {
     w.f64("reacher.target_y", target_.y());
   }
   const Observation& load_snapshot(io::StateReader& r) {
+    const std::string body = r.bytes("reacher.body");
+    if (body != morph_.name)
+      throw ValueError(r.what() + ": a snapshot of body '" + body + "', this one is '" + morph_.name + "'");
     r.engine("reacher.rng", rng_);
     load_vector(r, "reacher.q", q_);
     load_vector(r, "reacher.qvel", qvel_);
     target_.x() = r.f64("reacher.target_x");
     target_.y() = r.f64("reacher.target_y");
+    if (!q_.allFinite() || !qvel_.allFinite() || !target_.allFinite())
+      throw ValueError(r.what() + ": the reacher's state holds a NaN or infinity");
     started_ = true;
     ended_ = false;
     observe();

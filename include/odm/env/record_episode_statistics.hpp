@@ -57,7 +57,7 @@ class RecordEpisodeStatistics {
   {
     const Observation& o = inner_.load_snapshot(r);
     return_ = r.f64("episode_statistics.return");
-    length_ = Index(r.u64("episode_statistics.length"));
+    length_ = r.count("episode_statistics.length", kMaxLength);
     return o;
   }
 
@@ -67,6 +67,7 @@ class RecordEpisodeStatistics {
   const E& inner() const { return inner_; }
 
  private:
+  static constexpr Index kMaxLength = Index(1) << 53;  // where a double stops counting exactly
   E inner_;
   Step step_;
   double return_ = 0;

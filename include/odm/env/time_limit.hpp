@@ -55,7 +55,7 @@ class TimeLimit {
     requires Snapshottable<E>
   {
     const Observation& o = inner_.load_snapshot(r);
-    elapsed_ = Index(r.u64("time_limit.elapsed"));
+    elapsed_ = r.count("time_limit.elapsed", max_steps_ - 1);  // a step short of the limit at most
     ended_ = false;
     return o;
   }

@@ -142,7 +142,7 @@ class VectorEnv {
     for (std::size_t c = 0; c < envs_.size(); ++c) {
       r.engine("vector_env.rng", rngs_[c]);
       running_return_[c] = r.f64("vector_env.return");
-      running_length_[c] = Index(r.u64("vector_env.length"));
+      running_length_[c] = r.count("vector_env.length", Index(1) << 53);
       const Observation& o = envs_[c].load_snapshot(r);
       check_observation(morph_, o);
       current_[c] = &o;

@@ -16,6 +16,7 @@
 #include <sstream>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 #include "odm/core/error.hpp"
@@ -46,6 +47,8 @@ class StateWriter {
   // numbers are stored as 8-byte words: 2.5 KB for an mt19937_64 instead of 6.5 KB of digits.
   template <class Engine>
   void engine(std::string_view name, const Engine& e) {
+    static_assert(std::is_same_v<Engine, std::mt19937_64>,
+                  "StateWriter::engine: only std::mt19937_64, whose reader validates its state");
     std::ostringstream os;
     os << e;
     std::istringstream is(os.str());
@@ -90,7 +93,7 @@ class StateReader {
     for (std::size_t i = 0; i < data.size(); ++i) {
       const int hi = nibble(hex[2 * i]), lo = nibble(hex[2 * i + 1]);
       if (hi < 0 || lo < 0)
-        throw ValueError(what + ": not hex at character " + std::to_string(2 * i));
+        throw ValueError(what + ": not hex at character " + std::to_string(2 * i + (hi < 0 ? 0 : 1)));
       data[i] = char(hi * 16 + lo);
     }
     return StateReader(std::move(data), std::move(what));
@@ -99,6 +102,15 @@ class StateReader {
   std::uint64_t u64(std::string_view name) {
     expect(name, 'u');
     return raw(name);
+  }
+  // A count in [0, limit]; anything else is an error naming the field (hostile or damaged
+  // files must not turn into negative or oversized counters).
+  std::int64_t count(std::string_view name, std::int64_t limit) {
+    const std::uint64_t v = u64(name);
+    if (v > std::uint64_t(limit))
+      throw ValueError(what_ + ": field '" + std::string(name) + "' is " + std::to_string(v) +
+                       ", outside [0, " + std::to_string(limit) + "]");
+    return std::int64_t(v);
   }
   double f64(std::string_view name) {
     expect(name, 'd');
@@ -123,6 +135,9 @@ class StateReader {
   }
   template <class Engine>
   void engine(std::string_view name, Engine& e) {
+    // libstdc++ checks an mt19937_64's restored position; other engines' it may not.
+    static_assert(std::is_same_v<Engine, std::mt19937_64>,
+                  "StateReader::engine: only std::mt19937_64, whose reader validates its state");
     expect(name, 'e');
     const std::uint64_t n = raw(name);
     if (n > (in_.size() - at_) / 8) truncated(name);
@@ -130,8 +145,9 @@ class StateReader {
     for (std::uint64_t i = 0; i < n; ++i) text += std::to_string(raw(name)) + ' ';
     std::istringstream is(text);
     Engine read;
-    is >> read;
-    if (is.fail()) throw ValueError(what_ + ": field '" + std::string(name) + "' is not an engine state");
+    is >> read >> std::ws;
+    if (is.fail() || !is.eof())
+      throw ValueError(what_ + ": field '" + std::string(name) + "' is not an engine state");
     e = read;
   }
 

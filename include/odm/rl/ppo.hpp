@@ -182,16 +182,21 @@ class Ppo {
     } else {
       resume_at(iteration, timesteps, n_updates);
     }
-    episodes_ = long(r.u64("ppo.episodes"));
+    episodes_ = long(r.count("ppo.episodes", std::int64_t(1) << 53));
     r.engine("ppo.rng", rng_);
-    recent_next_ = std::size_t(r.u64("ppo.recent_next"));
-    recent_count_ = std::size_t(r.u64("ppo.recent_count"));
-    if (recent_next_ >= kRecentEpisodes || recent_count_ > kRecentEpisodes)
-      throw ValueError(r.what() + ": recent-episode ring position out of range");
+    recent_next_ = std::size_t(r.count("ppo.recent_next", std::int64_t(kRecentEpisodes) - 1));
+    recent_count_ = std::size_t(r.count("ppo.recent_count", std::int64_t(kRecentEpisodes)));
+    if (recent_count_ < kRecentEpisodes && recent_next_ != recent_count_)  // the ring fills in order
+      throw ValueError(r.what() + ": recent-episode ring at " + std::to_string(recent_next_) +
+                       " with " + std::to_string(recent_count_) + " episodes");
     for (std::size_t k = 0; k < recent_count_; ++k) {
       recent_[k].episode_return = r.f64("ppo.recent_return");
-      recent_[k].length = Index(r.u64("ppo.recent_length"));
+      recent_[k].length = r.count("ppo.recent_length", Index(1) << 53);
     }
+    summarize_episodes();
+    stats_.iteration = iteration_;
+    stats_.total_timesteps = timesteps_;
+    stats_.n_updates = n_updates_;
   }
 
   long iteration() const { return iteration_; }
@@ -207,7 +212,7 @@ class Ppo {
 
   void set_counters(long iteration, long timesteps, long n_updates) {
     if (iteration < 0 || timesteps < 0 || n_updates < 0)
-      throw ValueError("odm::rl::Ppo::resume_at: negative counters");
+      throw ValueError("odm::rl::Ppo: negative counters to resume at");
     iteration_ = iteration;
     timesteps_ = timesteps_at_start_ = timesteps;
     n_updates_ = n_updates;
@@ -295,6 +300,11 @@ class Ppo {
         !buffer_.values.allFinite())
       throw ValueError(where() + ": the value head returned a NaN or infinity");
     buffer_.compute_advantages(config_.gamma, config_.lambda);
+    summarize_episodes();
+  }
+
+  // ep_rew_mean and ep_len_mean over the recent episodes (SB3's window).
+  void summarize_episodes() {
     stats_.episodes = episodes_;
     if (recent_count_ > 0) {
       double ret = 0, len = 0;
