@@ -45,6 +45,8 @@ class RecordEpisodeStatistics {
     return step_;
   }
 
+  // Snapshot: the episode in flight (last_episode() and episodes() describe finished ones and
+  // start again from a restore).
   void save_snapshot(io::StateWriter& w) const
     requires Snapshottable<E>
   {

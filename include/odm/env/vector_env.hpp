@@ -116,7 +116,8 @@ class VectorEnv {
   const Eigen::VectorXd& rewards() const { return rewards_; }
 
   // Snapshot (snapshot.hpp) of every copy and of the per-copy episode seeds and counters; after
-  // load_snapshot() the next step() continues exactly as this one would have.
+  // load_snapshot() the next step() continues exactly as this one would have. The last step's
+  // rewards, ends and final observations are not kept: they describe a step already consumed.
   void save_snapshot(io::StateWriter& w) const
     requires Snapshottable<E>
   {
