@@ -2,6 +2,8 @@
 // layout, the action grid round-trips, check_action refuses bad actions, and the concept checks.
 #include <gtest/gtest.h>
 
+#include "support/error_of.hpp"
+
 #include <functional>
 #include <limits>
 #include <string>
@@ -36,20 +38,10 @@ Morphology tree_body() {
   return m;
 }
 
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ValueError& e) {
-    return e.what();
-  }
-  return "no ValueError";
-}
-
 std::string invalid(const std::function<void(Morphology&)>& breaks) {
   Morphology m = tree_body();
   breaks(m);
-  return error_of([&] { m.validate(); });
+  return test::error_of<ValueError>([&] { m.validate(); });
 }
 
 TEST(Morphology, AValidBodyPasses) {

@@ -2,6 +2,8 @@
 // and termination on hand-set states, bad input, TimeLimit, ClipAction, RecordEpisodeStatistics.
 #include <gtest/gtest.h>
 
+#include "support/error_of.hpp"
+
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -33,16 +35,6 @@ PlanarReacher reacher(Index links, bool passive = false, double success_radius =
   c.passive_wrist = passive;
   c.success_radius = success_radius;
   return PlanarReacher(c);
-}
-
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "no exception";
 }
 
 TEST(PlanarReacher, MorphologyOfEveryLinkCount) {
@@ -104,7 +96,7 @@ TEST(PlanarReacher, RefusesBadConfigurations) {
   c = {};
   c.frame_skip = 0;
   EXPECT_THROW(PlanarReacher{c}, ValueError);
-  EXPECT_NE(error_of([] { reacher(9); }).find("links must be in 2..8, got 9"), std::string::npos);
+  EXPECT_NE(test::error_of([] { reacher(9); }).find("links must be in 2..8, got 9"), std::string::npos);
 }
 
 TEST(PlanarReacher, FlatObservationInGymnasiumReacherOrder) {
@@ -224,13 +216,13 @@ TEST(PlanarReacher, BadInputGetsAClearError) {
   EXPECT_THROW(env.step(ok), UsageError);  // before reset
   env.reset(1);
   EXPECT_THROW(env.step(short_action), ShapeError);
-  EXPECT_NE(error_of([&] { env.step(short_action); })
+  EXPECT_NE(test::error_of([&] { env.step(short_action); })
                 .find("action has 2 entries, body 'planar_reacher3' takes 3"),
             std::string::npos);
   EXPECT_THROW(env.step(nan_action), ValueError);
-  EXPECT_NE(error_of([&] { env.step(nan_action); }).find("action[1]"), std::string::npos);
+  EXPECT_NE(test::error_of([&] { env.step(nan_action); }).find("action[1]"), std::string::npos);
   EXPECT_THROW(env.step(inf_action), ValueError);
-  EXPECT_NE(error_of([&] { env.step(inf_action); }).find("action[2]"), std::string::npos);
+  EXPECT_NE(test::error_of([&] { env.step(inf_action); }).find("action[2]"), std::string::npos);
   EXPECT_NO_THROW(env.step(ok));  // a refused action changed nothing
   EXPECT_THROW(env.set_state(short_action, ok, 0, 0), ShapeError);
   EXPECT_THROW(env.set_state(nan_action, ok, 0, 0), ValueError);

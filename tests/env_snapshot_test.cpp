@@ -4,6 +4,8 @@
 // snapshot of another layout is refused by name.
 #include <gtest/gtest.h>
 
+#include "support/error_of.hpp"
+
 #include <cstring>
 #include <random>
 #include <string>
@@ -110,14 +112,11 @@ TEST(EnvSnapshot, SnapshotRightAfterResetRestores) {
 }
 
 std::string error_of(Stack& s, const io::StateWriter& w) {
-  try {
+  return test::error_of<ValueError>([&] {
     io::StateReader r(w.data(), "snapshot");
     s.reward.load_snapshot(r);
     r.finish();
-  } catch (const ValueError& e) {
-    return e.what();
-  }
-  return "(no error)";
+  });
 }
 
 TEST(EnvSnapshot, AnotherLayoutIsRefusedByName) {

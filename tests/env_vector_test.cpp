@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "support/error_of.hpp"
+
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
@@ -196,16 +198,6 @@ TEST(VectorEnv, EpisodeStatisticsFromTheEnvironmentAreKept) {
   EXPECT_DOUBLE_EQ(v.episode(0).episode_return, ret);
 }
 
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "no exception";
-}
-
 TEST(VectorEnv, BadActionsAreRefusedWithTheCopyIndex) {
   VectorEnv<Reacher> v([](Index) { return make_reacher(2, 50); }, 5, 2);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(5, 2)), UsageError);  // before reset
@@ -213,25 +205,25 @@ TEST(VectorEnv, BadActionsAreRefusedWithTheCopyIndex) {
   v.reset(0);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(4, 2)), ShapeError);
   EXPECT_THROW(v.step(RowMatrix<double>::Zero(5, 3)), ShapeError);
-  EXPECT_NE(error_of([&] { v.step(RowMatrix<double>::Zero(5, 3)); }).find("expected copies x n_a = 5x2"),
+  EXPECT_NE(test::error_of([&] { v.step(RowMatrix<double>::Zero(5, 3)); }).find("expected copies x n_a = 5x2"),
             std::string::npos);
 
   RowMatrix<double> a = RowMatrix<double>::Zero(5, 2);
   a(3, 1) = std::numeric_limits<double>::quiet_NaN();
   EXPECT_THROW(v.step(a), ValueError);
   v.reset(0);
-  const std::string nan_msg = error_of([&] { v.step(a); });
+  const std::string nan_msg = test::error_of([&] { v.step(a); });
   EXPECT_NE(nan_msg.find("VectorEnv copy 3 of 5"), std::string::npos) << nan_msg;
   EXPECT_NE(nan_msg.find("action[1]"), std::string::npos) << nan_msg;
   // After a failed step the copies are in an unknown state: stepping again needs a reset.
-  const std::string again = error_of([&] { v.step(RowMatrix<double>::Zero(5, 2)); });
+  const std::string again = test::error_of([&] { v.step(RowMatrix<double>::Zero(5, 2)); });
   EXPECT_NE(again.find("call reset()"), std::string::npos) << again;
 
   v.reset(0);
   a(3, 1) = 0;
   a(0, 0) = -std::numeric_limits<double>::infinity();
   a(4, 0) = std::numeric_limits<double>::infinity();  // the lowest copy is reported
-  const std::string inf_msg = error_of([&] { v.step(a); });
+  const std::string inf_msg = test::error_of([&] { v.step(a); });
   EXPECT_NE(inf_msg.find("VectorEnv copy 0 of 5"), std::string::npos) << inf_msg;
   EXPECT_NE(inf_msg.find("inf"), std::string::npos) << inf_msg;
   v.reset(0);
@@ -255,7 +247,7 @@ TEST(VectorEnv, ForeignExceptionsCarryTheCopyIndex) {
   VectorEnv<Exploding> v([](Index i) { return Exploding{PlanarReacher{}, i == 2 ? 1 : 100}; }, 4,
                          2);
   v.reset(0);
-  const std::string msg = error_of([&] { v.step(RowMatrix<double>::Zero(4, 2)); });
+  const std::string msg = test::error_of([&] { v.step(RowMatrix<double>::Zero(4, 2)); });
   EXPECT_NE(msg.find("VectorEnv copy 2 of 4: simulator blew up"), std::string::npos) << msg;
 }
 
@@ -275,7 +267,7 @@ struct Misshapen {
 
 TEST(VectorEnv, MisshapenObservationsAreRefusedNotCopied) {
   VectorEnv<Misshapen> v([](Index) { return Misshapen{}; }, 2, 2);
-  const std::string msg = error_of([&] { v.reset(0); });
+  const std::string msg = test::error_of([&] { v.reset(0); });
   EXPECT_NE(msg.find("VectorEnv copy 0 of 2: odm::env: observation of body 'planar_reacher2' has "
                      "grid 2x3, extero 5, flat 7; its morphology says 2x3, 5, 11"),
             std::string::npos)
@@ -288,8 +280,8 @@ TEST(VectorEnv, RefusesMixedBodiesAndBadSizes) {
     VectorEnv<Reacher> v([](Index i) { return make_reacher(i == 0 ? 2 : 3, 50); }, 2, 1);
   };
   EXPECT_THROW(mixed(), ValueError);
-  EXPECT_NE(error_of(mixed).find("copy 1 has body 'planar_reacher3'"), std::string::npos)
-      << error_of(mixed);
+  EXPECT_NE(test::error_of(mixed).find("copy 1 has body 'planar_reacher3'"), std::string::npos)
+      << test::error_of(mixed);
   EXPECT_THROW(VectorEnv<Reacher>([](Index) { return make_reacher(2, 5); }, 0, 1), ValueError);
   EXPECT_THROW(VectorEnv<Reacher>([](Index) { return make_reacher(2, 5); }, 2, 0), ValueError);
 }

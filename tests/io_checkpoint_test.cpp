@@ -7,6 +7,7 @@
 #include "odm/nn/mlp.hpp"
 #include "odm/nn/parameters.hpp"
 #include "odm/optim/adam.hpp"
+#include "support/error_of.hpp"
 #include "support/test_support.hpp"
 
 namespace odm::io {
@@ -61,15 +62,6 @@ struct Trainer {
   }
 };
 
-std::string error_of(auto&& fn) {
-  try {
-    fn();
-  } catch (const CheckpointError& e) {
-    return e.what();
-  }
-  return "no CheckpointError";
-}
-
 template <class S>
 void resume_is_exact() {
   Trainer<S> a(1);
@@ -120,13 +112,13 @@ TEST(Checkpoint, MissingTensorIsNamedAndModelUntouched) {
   const std::string path = scratch("small.safetensors");
   save_checkpoint<float>(path, small);
   const auto before = values_of(big);
-  const std::string e = error_of([&] { load_checkpoint<float>(path, big); });
+  const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<float>(path, big); });
   // big's first two layers fit (3->6, 6->6 is mis-shaped): the first problem in order is named
   EXPECT_NE(e.find("small.safetensors: tensor 'linears.1.weight' has shape [2, 6], the model expects [6, 6]"),
             std::string::npos) << e;
   EXPECT_EQ(values_of(big), before);
   nn::Mlp<float> deeper({3, 6, 2, 2});  // linears.0, 1 fit; norms.1 and linears.2 are missing
-  const std::string e2 = error_of([&] { load_checkpoint<float>(path, deeper); });
+  const std::string e2 = test::error_of<CheckpointError>([&] { load_checkpoint<float>(path, deeper); });
   EXPECT_NE(e2.find("missing tensor 'norms.1.weight' (model, F32 [2])"), std::string::npos) << e2;
 }
 
@@ -149,12 +141,12 @@ TEST(Checkpoint, ExtraTensorIsNamedUnlessAllowed) {
   nn::Mlp<double> big({3, 4, 4, 2}), small({3, 4, 4});
   const std::string path = scratch("extra.safetensors");
   save_checkpoint<double>(path, big);
-  const std::string e = error_of([&] { load_checkpoint<double>(path, small); });
+  const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<double>(path, small); });
   // small is big's first layers: everything it has fits, the rest is extra
   EXPECT_NE(e.find("unexpected tensor 'norms.1.weight' (not a parameter of this model"), std::string::npos) << e;
   auto f = SafetensorsFile::read(path);
   FirstLayer first;
-  const std::string e2 = error_of([&] { load_checkpoint<double>(f, first); });
+  const std::string e2 = test::error_of<CheckpointError>([&] { load_checkpoint<double>(f, first); });
   EXPECT_NE(e2.find("unexpected tensor 'norms.0.weight'"), std::string::npos) << e2;
   load_checkpoint<double>(f, first, {.allow_extra = true});
   EXPECT_EQ(std::vector<double>(first.l.weight.value().data(), first.l.weight.value().data() + 12),
@@ -170,7 +162,7 @@ TEST(Checkpoint, DtypeMismatchIsRefusedOrConvertedOnRequest) {
   save_checkpoint<double>(path, d);
   nn::Mlp<float> f({3, 4, 2});
   const auto before = values_of(f);
-  const std::string e = error_of([&] { load_checkpoint<float>(path, f); });
+  const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<float>(path, f); });
   EXPECT_NE(e.find("tensor 'linears.0.weight' is F64, the model holds F32 (LoadOptions::convert_dtype"),
             std::string::npos) << e;
   EXPECT_EQ(values_of(f), before);
@@ -191,9 +183,9 @@ TEST(Checkpoint, OptimizerStateErrorsLeaveEverythingUntouched) {
   Trainer<float> b(2);
   const auto before = values_of(b.model);
   optim::Adam<float> plain(nn::parameters<float>(b.model), {});
-  EXPECT_NE(error_of([&] { load_checkpoint<float>(path, b.model, plain); }).find("optimizer state is AdamW, the optimizer is Adam"),
+  EXPECT_NE(test::error_of<CheckpointError>([&] { load_checkpoint<float>(path, b.model, plain); }).find("optimizer state is AdamW, the optimizer is Adam"),
             std::string::npos);
-  EXPECT_NE(error_of([&] { load_checkpoint<float>(model_only, b.model, b.adam); }).find("holds no optimizer state"),
+  EXPECT_NE(test::error_of<CheckpointError>([&] { load_checkpoint<float>(model_only, b.model, b.adam); }).find("holds no optimizer state"),
             std::string::npos);
   EXPECT_EQ(values_of(b.model), before);
   EXPECT_EQ(b.adam.steps(), 0);
@@ -207,7 +199,7 @@ TEST(Checkpoint, OptimizerStateErrorsLeaveEverythingUntouched) {
     if (k == "optim.norms.0.bias.step") v = "2x";
   const std::string bad = scratch("bad_step.safetensors");
   write_safetensors(bad, ts, meta);
-  const std::string e = error_of([&] { load_checkpoint<float>(bad, b.model, b.adam); });
+  const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<float>(bad, b.model, b.adam); });
   EXPECT_NE(e.find("metadata 'optim.norms.0.bias.step' is '2x', not a step count"), std::string::npos) << e;
   EXPECT_EQ(values_of(b.model), before);
   EXPECT_EQ(b.adam.state("linears.0.weight").step, 0);
@@ -222,8 +214,8 @@ TEST(Checkpoint, NumbersInMetadataRoundTripExactly) {
   EXPECT_EQ(decode_numbers(meta, "obs_norm.mean"), stats);
   EXPECT_EQ(decode_numbers(meta, "steps"), std::vector<double>{1e6});
   EXPECT_TRUE(decode_numbers({{"e", ""}}, "e").empty());
-  EXPECT_NE(error_of([&] { decode_numbers(meta, "obs_norm.var"); }).find("no key 'obs_norm.var'"), std::string::npos);
-  EXPECT_NE(error_of([&] { decode_numbers({{"k", "1 2x"}}, "k"); }).find("'k': not a list of numbers at character 2"),
+  EXPECT_NE(test::error_of<CheckpointError>([&] { decode_numbers(meta, "obs_norm.var"); }).find("no key 'obs_norm.var'"), std::string::npos);
+  EXPECT_NE(test::error_of<CheckpointError>([&] { decode_numbers({{"k", "1 2x"}}, "k"); }).find("'k': not a list of numbers at character 2"),
             std::string::npos);
 }
 

@@ -3,6 +3,8 @@
 // byte, bad hex, bytes left over.
 #include <gtest/gtest.h>
 
+#include "support/error_of.hpp"
+
 #include <cmath>
 #include <limits>
 #include <random>
@@ -49,30 +51,20 @@ TEST(StateStream, RoundTripIsExact) {
   }
 }
 
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ValueError& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
-
 TEST(StateStream, WrongFieldKindOrCountIsNamed) {
   const StateWriter w = sample();
-  EXPECT_EQ(error_of([&] { StateReader(w.data(), "ckpt").u64("steps"); }),
+  EXPECT_EQ(test::error_of<ValueError>([&] { StateReader(w.data(), "ckpt").u64("steps"); }),
             "ckpt: expected field 'steps', found 'count'");
-  EXPECT_EQ(error_of([&] { StateReader(w.data(), "ckpt").f64("count"); }),
+  EXPECT_EQ(test::error_of<ValueError>([&] { StateReader(w.data(), "ckpt").f64("count"); }),
             "ckpt: field 'count' has the wrong kind");
-  EXPECT_EQ(error_of([&] {
+  EXPECT_EQ(test::error_of<ValueError>([&] {
               StateReader r(w.data(), "ckpt");
               r.u64("count"), r.f64("nan"), r.f64("tiny");
               std::vector<double> three(3);
               r.f64s("xs", three);
             }),
             "ckpt: field 'xs' holds 4 numbers, this run needs 3");
-  const std::string rest = error_of([&] {
+  const std::string rest = test::error_of<ValueError>([&] {
     StateReader r(w.data(), "ckpt");
     r.u64("count");
     r.finish();
@@ -86,10 +78,10 @@ TEST(StateStream, CountsOutsideTheirRangeAreNamed) {
   w.u64("steps", 1000);
   w.u64("huge", ~std::uint64_t(0));
   StateReader r(w.data(), "ckpt");
-  EXPECT_EQ(error_of([&] { r.count("steps", 999); }), "ckpt: field 'steps' is 1000, outside [0, 999]");
+  EXPECT_EQ(test::error_of<ValueError>([&] { r.count("steps", 999); }), "ckpt: field 'steps' is 1000, outside [0, 999]");
   StateReader ok(w.data(), "ckpt");
   EXPECT_EQ(ok.count("steps", 1000), 1000);
-  EXPECT_EQ(error_of([&] { ok.count("huge", std::int64_t(1) << 62); }),
+  EXPECT_EQ(test::error_of<ValueError>([&] { ok.count("huge", std::int64_t(1) << 62); }),
             "ckpt: field 'huge' is 18446744073709551615, outside [0, 4611686018427387904]");
 }
 
@@ -98,7 +90,7 @@ TEST(StateStream, EveryTruncationIsRefused) {
   const std::string full = sample().data();
   for (std::size_t n = 0; n < full.size(); ++n) {
     StateReader r(full.substr(0, n), "cut");
-    const std::string e = error_of([&] {
+    const std::string e = test::error_of<ValueError>([&] {
       r.u64("count"), r.f64("nan"), r.f64("tiny");
       std::vector<double> xs(4);
       r.f64s("xs", xs);
@@ -107,14 +99,14 @@ TEST(StateStream, EveryTruncationIsRefused) {
       r.engine("rng", rng);
       r.finish();
     });
-    EXPECT_NE(e, "(no error)") << "prefix of " << n << " bytes";
+    EXPECT_NE(e, test::kNoError) << "prefix of " << n << " bytes";
     EXPECT_EQ(e.substr(0, 5), "cut: ") << e;
   }
 }
 
 TEST(StateStream, BadHexIsRefused) {
-  EXPECT_EQ(error_of([] { StateReader::from_text("abc", "meta"); }), "meta: hex text of odd length 3");
-  EXPECT_EQ(error_of([] { StateReader::from_text("00zz", "meta"); }), "meta: not hex at character 2");
+  EXPECT_EQ(test::error_of<ValueError>([] { StateReader::from_text("abc", "meta"); }), "meta: hex text of odd length 3");
+  EXPECT_EQ(test::error_of<ValueError>([] { StateReader::from_text("00zz", "meta"); }), "meta: not hex at character 2");
 }
 
 TEST(StateStream, EngineFieldMustHoldAnEngine) {
@@ -128,11 +120,11 @@ TEST(StateStream, EngineFieldMustHoldAnEngine) {
   data.resize(count_at + 8 + 8);
   StateReader r(data, "ckpt");
   std::mt19937_64 rng(3), before(3);
-  EXPECT_EQ(error_of([&] { r.engine("rng", rng); }), "ckpt: field 'rng' is not an engine state");
+  EXPECT_EQ(test::error_of<ValueError>([&] { r.engine("rng", rng); }), "ckpt: field 'rng' is not an engine state");
   EXPECT_EQ(rng, before);  // untouched
   StateWriter text;
   text.bytes("rng", "313 words");
-  EXPECT_EQ(error_of([&] { StateReader(text.data(), "ckpt").engine("rng", rng); }),
+  EXPECT_EQ(test::error_of<ValueError>([&] { StateReader(text.data(), "ckpt").engine("rng", rng); }),
             "ckpt: field 'rng' has the wrong kind");
 }
 

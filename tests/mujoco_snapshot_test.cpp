@@ -4,6 +4,8 @@
 // task); so does a VectorEnv of copies. Another body's snapshot is refused by name.
 #include <gtest/gtest.h>
 
+#include "support/error_of.hpp"
+
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -119,12 +121,7 @@ TEST(MujocoSnapshot, HostileValuesAreRefused) {
   auto error_of = [](const std::string& data) {
     MujocoEnv b = make_gym_env("hopper");
     io::StateReader r(data, "snapshot");
-    try {
-      b.load_snapshot(r);
-    } catch (const ValueError& e) {
-      return std::string(e.what());
-    }
-    return std::string("(no error)");
+    return test::error_of<ValueError>([&] { b.load_snapshot(r); });
   };
   EXPECT_EQ(error_of(patched(w.data(), "mujoco.qpos", std::bit_cast<std::uint64_t>(std::nan("")))),
             "snapshot: the snapshot of 'hopper' holds a NaN, infinity or value beyond mjMAXVAL");
@@ -134,7 +131,7 @@ TEST(MujocoSnapshot, HostileValuesAreRefused) {
             "snapshot: field 'mujoco.steps' is 18446744073709551615, outside [0, 999]");
   EXPECT_EQ(error_of(patched(w.data(), "mujoco.call", 7)),
             "snapshot: field 'mujoco.call' is 7, not 1 (reset) or 2 (step)");
-  EXPECT_EQ(error_of(w.data()), "(no error)");  // the control: unpatched, it loads
+  EXPECT_EQ(error_of(w.data()), test::kNoError);  // the control: unpatched, it loads
 }
 
 TEST(MujocoSnapshot, AnotherBodyIsRefusedByName) {

@@ -5,6 +5,7 @@
 #include "odm/nn/mlp.hpp"
 #include "odm/nn/parameters.hpp"
 #include "odm/optim/adam.hpp"
+#include "support/error_of.hpp"
 #include "support/test_support.hpp"
 
 namespace odm::nn {
@@ -36,15 +37,6 @@ struct Odm {
     f("projector", projector);
   }
 };
-
-std::string error_of(auto&& fn) {
-  try {
-    fn();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "no exception";
-}
 
 double orthogonality_error(const Eigen::MatrixXd& w, double gain) {
   const Eigen::MatrixXd g = w.rows() >= w.cols() ? Eigen::MatrixXd(w.transpose() * w)
@@ -138,11 +130,11 @@ struct LonelyBias {
 TEST(Initialize, ErrorsNameThePatternAndChangeNothing) {
   Policy p;
   std::mt19937_64 rng(3);
-  const std::string e = error_of([&] { initialize(p, rng, {{"*.weight", Init::constant(1)}, {"actor.*", Init::constant(2)}}); });
+  const std::string e = test::error_of([&] { initialize(p, rng, {{"*.weight", Init::constant(1)}, {"actor.*", Init::constant(2)}}); });
   EXPECT_NE(e.find("'actor.*' matches no parameter"), std::string::npos) << e;
   EXPECT_EQ(p.hidden0.weight.value().cwiseAbs().maxCoeff(), 0.0);
   LonelyBias lonely;
-  const std::string e2 = error_of([&] { initialize(lonely, rng, Init::torch_default()); });
+  const std::string e2 = test::error_of([&] { initialize(lonely, rng, Init::torch_default()); });
   EXPECT_NE(e2.find("no PyTorch default for 'bias'"), std::string::npos) << e2;
 }
 
@@ -163,7 +155,7 @@ TEST(Freeze, PrefixIsASubModuleNotAStringPrefix) {
   freeze(m, "linears.10.bias");
   unfreeze(m, "linears.1");
   for (auto& p : parameters<double>(m)) EXPECT_EQ(p.frozen(), p.name == "linears.10.bias") << p.name;
-  const std::string e = error_of([&] { freeze(m, "linear.1"); });
+  const std::string e = test::error_of([&] { freeze(m, "linear.1"); });
   EXPECT_NE(e.find("freeze: 'linear.1' names no parameter or sub-module"), std::string::npos) << e;
   EXPECT_THROW(unfreeze(m, "linears.12"), ValueError);
 }
