@@ -12,5 +12,5 @@ target_link_libraries(odm_trainer PRIVATE odm::odm odm_warnings Threads::Threads
 # With the MuJoCo adapter built, the trainer also runs the MuJoCo bodies and Unimal files.
 if(TARGET odm_mujoco)
   target_link_libraries(odm_trainer PRIVATE odm_mujoco)
-  target_compile_definitions(odm_trainer PRIVATE ODM_TRAINER_MUJOCO)
+  target_compile_definitions(odm_trainer PRIVATE ODM_EXAMPLES_MUJOCO)
 endif()

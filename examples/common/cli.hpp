@@ -9,10 +9,14 @@
 #include <string>
 #include <vector>
 
+#include "odm/core/error.hpp"
+
 namespace odm::examples {
 
 class Cli {
  public:
+  // Flags come as "--name value" or "--name=value"; a flag given twice is an error (a script that
+  // says --seed 1 ... --seed 2 has a bug; "last wins" would hide it).
   Cli(int argc, char** argv, std::string usage) : usage_(std::move(usage)) {
     for (int i = 1; i < argc; ++i) {
       std::string a = argv[i];
@@ -20,18 +24,30 @@ class Cli {
         help_ = true;
         continue;
       }
-      if (a.rfind("--", 0) != 0 || i + 1 >= argc)
-        throw std::invalid_argument("expected --flag value, got '" + a + "'");
-      given_[a.substr(2)] = argv[++i];
+      if (a.rfind("--", 0) != 0 || a.size() == 2)
+        throw std::invalid_argument("expected --flag value, got '" + printable(a) + "'");
+      std::string name = a.substr(2), value;
+      if (const auto eq = name.find('='); eq != std::string::npos) {
+        value = name.substr(eq + 1);
+        name.resize(eq);
+      } else {
+        if (i + 1 >= argc) throw std::invalid_argument("--" + printable(name) + ": needs a value");
+        value = argv[++i];
+      }
+      if (!given_.emplace(name, value).second)
+        throw std::invalid_argument("--" + printable(name) + " is given twice");
     }
   }
+
+  // Whether the user gave the flag (a resumed run refuses settings that contradict its checkpoint).
+  bool given(const std::string& name) const { return given_.count(name) != 0; }
 
   long integer(const std::string& name, long fallback, long lo, long hi) {
     const std::string v = take(name, std::to_string(fallback), "integer");
     char* end = nullptr;
     const long x = std::strtol(v.c_str(), &end, 10);
     if (end == v.c_str() || *end != '\0' || x < lo || x > hi)
-      throw std::invalid_argument("--" + name + ": '" + v + "' is not an integer in [" +
+      throw std::invalid_argument("--" + name + ": '" + printable(v) + "' is not an integer in [" +
                                   std::to_string(lo) + ", " + std::to_string(hi) + "]");
     return x;
   }
@@ -40,7 +56,7 @@ class Cli {
     char* end = nullptr;
     const double x = std::strtod(v.c_str(), &end);
     if (end == v.c_str() || *end != '\0' || !(x >= lo && x <= hi))
-      throw std::invalid_argument("--" + name + ": '" + v + "' is not a number in [" +
+      throw std::invalid_argument("--" + name + ": '" + printable(v) + "' is not a number in [" +
                                   std::to_string(lo) + ", " + std::to_string(hi) + "]");
     return x;
   }
@@ -56,7 +72,7 @@ class Cli {
       return false;
     }
     for (const auto& [k, v] : given_)
-      if (!used_.count(k)) throw std::invalid_argument("unknown flag --" + k);
+      if (!used_.count(k)) throw std::invalid_argument("unknown flag --" + printable(k) + " (see --help)");
     return true;
   }
 

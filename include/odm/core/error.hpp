@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 namespace odm {
 
@@ -28,6 +29,32 @@ class UsageError : public std::logic_error {
  public:
   using std::logic_error::logic_error;
 };
+
+// A file that cannot be read or written: missing, unreadable, a directory where a file belongs, a
+// full disk, a file-size limit. The message names the path and the system's reason.
+class IoError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Text from a file or a user, made safe to print inside a message: control and non-ASCII bytes
+// as \xNN, cut at max_chars with "..." (a binary file's bytes must not reach the terminal).
+inline std::string printable(std::string_view text, std::size_t max_chars = 80) {
+  static constexpr char hex[] = "0123456789abcdef";
+  std::string out;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    if (out.size() >= max_chars) return out + "...";
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c >= 0x20 && c < 0x7f && c != '\\') {
+      out.push_back(char(c));
+    } else {
+      out += "\\x";
+      out.push_back(hex[c >> 4]);
+      out.push_back(hex[c & 15]);
+    }
+  }
+  return out;
+}
 
 inline std::string shape_string(Index rows, Index cols) {
   return std::to_string(rows) + "x" + std::to_string(cols);

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <charconv>
+#include <cmath>
 #include <concepts>
 #include <map>
 #include <string>
@@ -32,6 +33,7 @@ using Metadata = std::map<std::string, std::string>;
 struct LoadOptions {
   bool convert_dtype = false;  // accept F64 for a float model and F32 for a double one
   bool allow_extra = false;    // ignore tensors that are not the model's parameters
+  bool allow_non_finite = false;  // load NaN or infinite values (by default: refused, named)
 };
 
 inline constexpr std::string_view kOptimPrefix = "optim.";
@@ -107,6 +109,24 @@ inline long parse_count(const SafetensorsFile& f, const std::string& key) {
   return n;
 }
 
+// The index of t's first NaN or infinity (t is F32 or F64), or -1.
+inline std::int64_t first_non_finite(const SafetensorsFile& f, const TensorInfo& t) {
+  const auto d = f.data(t);
+  const std::size_t size = t.dtype == Dtype::F32 ? 4 : 8;
+  for (std::size_t i = 0; i < d.size() / size; ++i) {
+    double v;
+    if (size == 4) {
+      float x;
+      std::memcpy(&x, d.data() + 4 * i, 4);
+      v = x;
+    } else {
+      std::memcpy(&v, d.data() + 8 * i, 8);
+    }
+    if (!std::isfinite(v)) return std::int64_t(i);
+  }
+  return -1;
+}
+
 // A tensor the loader will copy into `count` values at `out`, once all are validated.
 template <class S>
 struct Copy {
@@ -134,6 +154,10 @@ const TensorInfo& expect_tensor(const SafetensorsFile& f, const std::string& nam
   if (t->shape != shape)
     throw CheckpointError(f.source() + ": tensor '" + name + "' has shape " + shape_text(t->shape) +
                           ", the " + what + " expects " + shape_text(shape));
+  if (!o.allow_non_finite)  // found here, not later as a NaN action or loss
+    if (const std::int64_t i = first_non_finite(f, *t); i >= 0)
+      throw CheckpointError(f.source() + ": tensor '" + name + "' holds a NaN or infinity (element " +
+                            std::to_string(i) + "); LoadOptions::allow_non_finite loads it anyway");
   return *t;
 }
 

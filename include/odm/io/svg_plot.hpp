@@ -9,12 +9,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "odm/io/durable_file.hpp"
 
 namespace odm::io {
 
@@ -103,11 +104,8 @@ class SvgPlot {
     return o.str();
   }
 
-  void save(const std::string& path) const {
-    std::ofstream f(path);
-    if (!f) throw std::runtime_error("SvgPlot::save: cannot write " + path);
-    f << svg();
-  }
+  // Atomic and checked (io::write_file_atomically): a full disk keeps the old plot and throws.
+  void save(const std::string& path) const { write_file_atomically(path, svg()); }
 
  private:
   struct Series {
