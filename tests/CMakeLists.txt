@@ -245,6 +245,19 @@ if(TARGET odm_trainer)
       ${CMAKE_CURRENT_BINARY_DIR}/odm_interrupt_out)
   set_tests_properties(example.odm_interrupt_and_resume PROPERTIES
     PASS_REGULAR_EXPRESSION "interrupt and resume: ok" TIMEOUT 120)
+  foreach(signal TERM HUP)  # a batch scheduler's stop and a closed terminal save as Ctrl-C does
+    add_test(NAME example.odm_sig${signal}_and_resume
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/interrupt_and_resume.sh $<TARGET_FILE:odm_trainer>
+        ${CMAKE_CURRENT_BINARY_DIR}/odm_sig${signal}_out reacher2 163840 ${signal})
+    set_tests_properties(example.odm_sig${signal}_and_resume PROPERTIES
+      PASS_REGULAR_EXPRESSION "interrupt and resume: ok" TIMEOUT 120)
+  endforeach()
+  # Full disks, signals, two runs on one directory, hostile flags, settings and checkpoints
+  # (tests/faults/faults.sh; its table is docs/reliability.md).
+  add_test(NAME faults.odm_trainer
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/faults/faults.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_faults_out)
+  set_tests_properties(faults.odm_trainer PROPERTIES PASS_REGULAR_EXPRESSION "faults: ok" TIMEOUT 300)
   add_test(NAME example.odm_resume_is_exact
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/resume_is_exact.sh $<TARGET_FILE:odm_trainer>
       ${CMAKE_CURRENT_BINARY_DIR}/odm_resume_exact_out reacher3_passive 40960 16384)

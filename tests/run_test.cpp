@@ -105,12 +105,12 @@ TEST(DurableFile, UnreadableFilesAreNamedForWhatTheyAre) {
   const fs::path dir = scratch("reasons");
   EXPECT_NE(io::unreadable_reason((dir / "none").string()).find("no file"), std::string::npos);
   EXPECT_NE(io::unreadable_reason(dir.string()).find("is a directory"), std::string::npos);
-  EXPECT_NE(error_of<IoError>([&] { io::read_text_file(dir.string(), "--config"); })
+  EXPECT_NE(error_of<ValueError>([&] { io::read_text_file(dir.string(), "--config"); })
                 .find("--config: '" + dir.string() + "' is a directory"),
             std::string::npos);
   const std::string big = (dir / "big").string();
   io::write_file_atomically(big, std::string(2000, 'a'));
-  EXPECT_NE(error_of<IoError>([&] { io::read_text_file(big, "--config", 1000); }).find("larger than 1000"),
+  EXPECT_NE(error_of<ValueError>([&] { io::read_text_file(big, "--config", 1000); }).find("larger than 1000"),
             std::string::npos);
   if (::geteuid() != 0) {  // root reads anything
     const std::string locked = (dir / "locked").string();
@@ -188,13 +188,13 @@ TEST(RunDirectory, ASecondRunIsRefusedAndStaleTemporariesAreRemoved) {
     EXPECT_FALSE(fs::exists(dir / "progress.csv.tmp"));
     // flock() locks are per open file: a second RunDirectory in this process is refused too, as
     // another process would be.
-    const std::string message = error_of<IoError>([&] { run::RunDirectory second(dir.string()); });
+    const std::string message = error_of<ValueError>([&] { run::RunDirectory second(dir.string()); });
     EXPECT_NE(message.find("is in use by another odm run (pid " + std::to_string(::getpid()) + ")"),
               std::string::npos) << message;
   }
   run::RunDirectory again(dir.string());  // released with the first
   io::write_file_atomically((dir / "file").string(), "x");
-  EXPECT_NE(error_of<IoError>([&] { run::RunDirectory d((dir / "file").string()); }).find("not a directory"),
+  EXPECT_NE(error_of<ValueError>([&] { run::RunDirectory d((dir / "file").string()); }).find("not a directory"),
             std::string::npos);
 }
 

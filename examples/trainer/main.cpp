@@ -280,7 +280,10 @@ int main(int argc, char** argv) {
     if (command == "eval") return evaluate(argc - 1, argv + 1);
     std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval)\n", printable(command).c_str());
     return 2;
-  } catch (const std::exception& e) {
+  } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1
+    std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());
+    return 1;
+  } catch (const std::exception& e) {  // the input is wrong: status 2
     std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());
     return 2;
   }

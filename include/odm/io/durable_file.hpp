@@ -27,16 +27,21 @@
 
 namespace odm::io {
 
+// A write beyond RLIMIT_FSIZE then fails with EFBIG ("File too large"), which odm reports, instead
+// of killing the process with SIGXFSZ. Process-wide, once: odm never wants a write to end a run.
+inline void ignore_file_size_signal() {
+  static const bool ignored = std::signal(SIGXFSZ, SIG_IGN) != SIG_ERR;
+  (void)ignored;
+}
+
 namespace file_detail {
 [[noreturn]] inline void fail(const std::string& path, const std::string& what, int err) {
   throw IoError(path + ": " + what + ": " + std::strerror(err));
 }
 
-// Writes all n bytes or throws; a write beyond RLIMIT_FSIZE fails with EFBIG instead of killing the
-// process with SIGXFSZ (ignored once, process-wide: odm never wants a write to end the process).
+// Writes all n bytes or throws.
 inline void write_all(int fd, const char* p, std::size_t n, const std::string& path) {
-  static const bool xfsz_ignored = [] { return std::signal(SIGXFSZ, SIG_IGN) != SIG_ERR; }();
-  (void)xfsz_ignored;
+  ignore_file_size_signal();
   while (n > 0) {
     const ssize_t w = ::write(fd, p, std::min<std::size_t>(n, std::size_t(1) << 30));
     if (w < 0) {
@@ -157,10 +162,12 @@ inline std::string unreadable_reason(const std::string& path) {
   return {};
 }
 
-// The whole of a regular file, at most max_bytes; IoError prefixed by `who` otherwise.
+// The whole of a regular file, at most max_bytes. A path that is no readable file is a ValueError
+// (the input is wrong); a failing read is an IoError (the machine is). Both start with `who`.
 inline std::string read_text_file(const std::string& path, const std::string& who,
                                   std::size_t max_bytes = std::size_t(64) << 20) {
-  if (const std::string why = unreadable_reason(path); !why.empty()) throw IoError(who + ": " + why);
+  if (const std::string why = unreadable_reason(path); !why.empty())  // the caller named a wrong path
+    throw ValueError(who + ": " + why);
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) file_detail::fail(path, who + ": cannot open", errno);
   std::string out;
@@ -176,7 +183,7 @@ inline std::string read_text_file(const std::string& path, const std::string& wh
     if (r == 0) break;
     if (out.size() + std::size_t(r) > max_bytes) {
       ::close(fd);
-      throw IoError(who + ": '" + path + "' is larger than " + std::to_string(max_bytes) + " bytes");
+      throw ValueError(who + ": '" + path + "' is larger than " + std::to_string(max_bytes) + " bytes");
     }
     out.append(buf, std::size_t(r));
   }

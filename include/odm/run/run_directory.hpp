@@ -30,9 +30,10 @@ namespace odm::run {
 class RunDirectory {
  public:
   explicit RunDirectory(const std::string& path) : path_(path) {
+    io::ignore_file_size_signal();  // before the first write (the lock's pid)
     std::error_code ec;
     if (std::filesystem::exists(path, ec) && !std::filesystem::is_directory(path, ec))
-      throw IoError(path + ": exists and is not a directory");
+      throw ValueError(path + ": exists and is not a directory");
     std::filesystem::create_directories(path, ec);
     if (ec) throw IoError(path + ": cannot create the run directory: " + ec.message());
     const std::string lock = file(".lock");
@@ -44,7 +45,7 @@ class RunDirectory {
       ::close(fd_);
       fd_ = -1;
       if (err == EWOULDBLOCK)
-        throw IoError(path + " is in use by another odm run" +
+        throw ValueError(path + " is in use by another odm run" +
                       (owner.empty() ? std::string() : " (pid " + owner + ")") +
                       "; wait for it to end or give another --out");
       throw IoError(lock + ": cannot lock: " + std::strerror(err));
