@@ -35,6 +35,7 @@ odm_test(io_checkpoint_test)
 odm_test(io_safetensors_fuzz_test)
 odm_test(io_state_stream_test)
 odm_test(run_test)
+odm_test(run_inputs_fuzz_test)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
