@@ -125,7 +125,7 @@ TEST(Gae, RejectsMismatchedShapesAndBadCoefficients) {
 TEST(RolloutBuffer, KeepsTruncationsAndFeedsGae) {
   RolloutBuffer<float> b(2, 2, 3, 1);
   EXPECT_EQ(b.samples(), 4);
-  EXPECT_EQ(b.observations.rows(), 4);
+  EXPECT_EQ(b.observations().rows(), 4);
   b.rewards << 1, 1, 1, 1;
   b.values << 0, 0, 0, 0;
   b.record_truncation(0, 1, Eigen::Vector3d(1, 2, 3).transpose());

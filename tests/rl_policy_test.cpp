@@ -6,6 +6,7 @@
 
 #include "odm/rl/gaussian_actor.hpp"
 #include "odm/rl/mlp_actor_critic.hpp"
+#include "odm/rl/observation_window.hpp"
 #include "odm/rl/random_policy.hpp"
 #include "support/rl_bodies.hpp"
 #include "support/test_support.hpp"
@@ -81,7 +82,7 @@ TEST(MlpActorCritic, GradientsOfBothHeadsInDouble) {
   for (int head = 0; head < 3; ++head) {
     ad::GraphBuilder build = [&](Graph<double>& g, const V&) -> Var<double> {
       auto net = p.build(g, 6);
-      p.set_observations(net, ObservationBatch<double>{p.morphology(), obs});
+      p.set_observations(net, ObservationWindow<double>::single_step(p.morphology(), obs).view());
       if (head == 0) return net.heads.mean;
       if (head == 1) return net.heads.value;
       // log_std enters through a Gaussian term, as in the PPO loss

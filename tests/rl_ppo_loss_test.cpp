@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "odm/rl/mlp_actor_critic.hpp"
+#include "odm/rl/observation_window.hpp"
 #include "odm/rl/ppo_loss.hpp"
 #include "support/rl_bodies.hpp"
 #include "support/golden.hpp"
@@ -105,7 +106,7 @@ TEST(PpoLoss, GradientsThroughTheMlpPolicyInDouble) {
   for (const PpoLossOptions& options : {sb3_options(), paper_options()}) {
     ad::GraphBuilder build = [&](Graph<double>& g, const V&) -> Var<double> {
       auto net = policy.build(g, 7);
-      policy.set_observations(net, ObservationBatch<double>{policy.morphology(), obs});
+      policy.set_observations(net, ObservationWindow<double>::single_step(policy.morphology(), obs).view());
       const auto loss = build_ppo_loss<double>(g, net.heads, options);
       fill(loss, ref);
       return loss.total;

@@ -1,15 +1,17 @@
-// GaussianActor: acts with any ActorCritic for a fixed batch of B observations (the N copies of
-// a vector env), through one graph built once: one forward for the whole batch, then
+// GaussianActor: acts with any ActorCritic for a fixed batch of B samples (the N copies of a
+// vector env), through one graph built once: one forward for the whole batch, then
 //   stochastic:     a = mean + exp(log_std) * eps,  eps ~ N(0, 1) drawn from the caller's RNG
 //   deterministic:  a = mean
 // It also reports what a rollout stores: the mean, the log-std, V(s) and log pi(a | s).
-// Nothing allocates after construction.
+// Each sample is a context window of the policy's H steps (policy.hpp); act() and the one-step
+// forward serve H = 1, where the window is the observation. Nothing allocates after construction.
 #pragma once
 
 #include <cmath>
 #include <numbers>
 #include <random>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "odm/ad/graph.hpp"
@@ -23,8 +25,10 @@ class GaussianActor {
   using S = typename P::Scalar;
 
   GaussianActor(P& policy, Index batch)
-      : policy_(policy), net_(policy.build(graph_, batch)), observations_(batch, obs_size()),
-        actions_(batch, action_size()), log_probs_(batch) {
+      : policy_(policy), context_(context_length(policy)), net_(policy.build(graph_, batch)),
+        observations_(batch, obs_size()), no_actions_(0, action_size()),
+        one_step_(RowMatrix<bool>::Constant(batch, 1, true)), actions_(batch, action_size()),
+        log_probs_(batch) {
     const PolicyHeads<S>& h = net_.heads;
     if (h.mean.rows() != batch || h.mean.cols() != action_size() || h.value.rows() != batch ||
         h.value.cols() != 1 || h.log_std.cols() != action_size() ||
@@ -34,17 +38,35 @@ class GaussianActor {
   }
 
   Index batch() const { return observations_.rows(); }
+  Index context() const { return context_; }
   Index obs_size() const { return policy_.morphology().flat_obs_size(); }
   Index action_size() const { return policy_.morphology().flat_action_size(); }
 
-  // Runs the network on B observations (policy scalar); the heads are then readable.
+  // Runs the network on B windows (policy scalar); the heads are then readable.
+  void forward(const ObservationBatch<S>& windows) {
+    const Index B = batch(), H = context_;
+    if (windows.rows() != B || windows.context() != H || windows.flat.rows() != B * H ||
+        windows.flat.cols() != obs_size() || windows.previous_actions.cols() != action_size() ||
+        windows.previous_actions.rows() != (H > 1 ? B * H : 0))
+      throw ShapeError("odm::rl::GaussianActor: windows of " +
+                       shape_string(windows.rows(), windows.context()) + " (observations " +
+                       shape_string(windows.flat.rows(), windows.flat.cols()) +
+                       ", previous actions " +
+                       shape_string(windows.previous_actions.rows(),
+                                    windows.previous_actions.cols()) +
+                       "), expected " + shape_string(B, H) + " for body '" +
+                       policy_.morphology().name + "'");
+    policy_.set_observations(net_, windows);
+    graph_.forward();
+  }
+  // The same for a policy of context 1: B observations are its windows.
   void forward(const Eigen::Ref<const RowMatrix<S>>& observations) {
+    require_one_step("forward(observations)");
     if (observations.rows() != batch() || observations.cols() != obs_size())
       throw ShapeError("odm::rl::GaussianActor: observations are " +
                        shape_string(observations.rows(), observations.cols()) + ", expected " +
                        shape_string(batch(), obs_size()));
-    policy_.set_observations(net_, ObservationBatch<S>{policy_.morphology(), observations});
-    graph_.forward();
+    forward(ObservationBatch<S>{policy_.morphology(), observations, no_actions_, one_step_});
   }
 
   // Fills actions (B x n_a) from the last forward and log pi(a | s) of each row.
@@ -69,8 +91,10 @@ class GaussianActor {
   }
 
   // Agent interface: observations from the environment (double), actions back as double.
+  // Policies of context 1 only: act() sees no episode boundaries to build windows from.
   void act(const RowMatrix<double>& observations, std::mt19937_64& rng, bool deterministic,
            RowMatrix<double>& actions) {
+    require_one_step("act");
     if (observations.rows() != batch() || observations.cols() != obs_size())
       throw ShapeError("odm::rl::GaussianActor::act: observations are " +
                        shape_string(observations.rows(), observations.cols()) + ", expected " +
@@ -88,10 +112,21 @@ class GaussianActor {
   std::span<const double> log_probs() const { return {log_probs_.data(), log_probs_.size()}; }
 
  private:
+  void require_one_step(const char* what) const {
+    if (context_ != 1)
+      throw UsageError(std::string("odm::rl::GaussianActor::") + what + ": the policy for body '" +
+                       policy_.morphology().name + "' reads windows of " +
+                       std::to_string(context_) + " steps; pass an ObservationBatch of windows "
+                       "(RolloutBuffer::fill_window) to forward()");
+  }
+
   P& policy_;
+  Index context_;
   ad::Graph<S> graph_;
   typename P::Network net_;
-  RowMatrix<S> observations_, actions_;
+  RowMatrix<S> observations_, no_actions_;
+  RowMatrix<bool> one_step_;
+  RowMatrix<S> actions_;
   std::vector<double> log_probs_;
   std::normal_distribution<double> normal_{0.0, 1.0};
 };

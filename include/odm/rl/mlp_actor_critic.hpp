@@ -91,6 +91,7 @@ class MlpActorCritic {
   }
   std::vector<nn::NamedParam<S>> parameters() { return nn::parameters<S>(*this); }
   const env::Morphology& morphology() const { return morphology_; }
+  Index context_length() const { return 1; }  // the current observation alone
   const ad::Param<S>& log_std() const { return log_std_; }
 
  private:

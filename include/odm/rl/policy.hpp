@@ -1,17 +1,19 @@
 // What PPO needs from a policy, and nothing about what the policy is (an MLP, ODM's transformer).
 //
-// An ActorCritic adds its network to an ad::Graph for a fixed batch of B observations and says
+// An ActorCritic adds its network to an ad::Graph for a fixed batch of B samples and says
 // where the graph's outputs are (PolicyHeads): the Gaussian action mean (B x n_a), its log-std
 // (1 x n_a when state-independent, or B x n_a) and the state value (B x 1). Before each forward
-// the caller hands it the observations as an ObservationBatch: the flat rows plus the body's
-// Morphology, which says which (joint, feature) cell or exteroceptive entry each flat column
-// is, so a per-joint policy (ODM) builds its tokens from the same batch an MLP reads directly.
+// the caller hands it the samples as an ObservationBatch: each sample's context window (its
+// copy's last H steps, docs/design/0039) plus the body's Morphology, which says which
+// (joint, feature) cell or exteroceptive entry each flat column is, so a per-joint policy (ODM)
+// builds its tokens from the same batch an MLP reads directly.
 //
 //   struct Network { PolicyHeads<S> heads; ... };     // whatever else the policy keeps
 //   Network build(ad::Graph<S>& g, Index rows);       // adds statements; call once per graph
 //   void set_observations(Network&, const ObservationBatch<S>&);   // before each forward
 //   std::vector<nn::NamedParam<S>> parameters();      // what the optimizer updates
 //   const env::Morphology& morphology() const;
+//   Index context_length() const;                     // optional: H, 1 when absent
 //
 // Acting (sampling with an explicit RNG, or the mean in deterministic mode) is not the policy's
 // job: GaussianActor does it for any ActorCritic. Anything that acts is an Agent.
@@ -19,6 +21,7 @@
 
 #include <concepts>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "odm/ad/var.hpp"
@@ -28,12 +31,24 @@
 
 namespace odm::rl {
 
-// B observations, one flat row each, in the body's flat (Gymnasium) order.
+// B samples, each a window of its copy's last H steps, oldest first; H = 1 (an MLP) is the
+// current observation alone. Rows are sample-major, as attention wants its sequences
+// (docs/design/0030): row b H + h is step h of sample b's window, h = H - 1 its current step.
+//   flat              (B H) x n_s   observations in the body's flat (Gymnasium) order;
+//   previous_actions  (B H) x n_a   row b H + h: the action taken at step h - 1 of the window
+//                                   (what the environment executed, within the action bounds);
+//                                   zero for h = 0 and at an episode's first step; empty when
+//                                   H = 1, whose window holds no action;
+//   valid             B x H         false for steps before the episode start (their rows are
+//                                   zero); the current step is always valid.
 template <class S>
 struct ObservationBatch {
   const env::Morphology& morphology;
-  Eigen::Ref<const RowMatrix<S>> flat;  // B x n_s
-  Index rows() const { return flat.rows(); }
+  Eigen::Ref<const RowMatrix<S>> flat;
+  Eigen::Ref<const RowMatrix<S>> previous_actions;
+  Eigen::Ref<const RowMatrix<bool>> valid;
+  Index rows() const { return valid.rows(); }     // B
+  Index context() const { return valid.cols(); }  // H
 };
 
 // Where a policy's outputs live in the graph it was built into.
@@ -57,6 +72,20 @@ concept ActorCritic =
       { policy.parameters() } -> std::same_as<std::vector<nn::NamedParam<typename P::Scalar>>>;
       { const_policy.morphology() } -> std::same_as<const env::Morphology&>;
     };
+
+// The context length H a policy declares (its window of past steps); 1 when it declares none.
+template <ActorCritic P>
+Index context_length(const P& policy) {
+  if constexpr (requires { { policy.context_length() } -> std::convertible_to<Index>; }) {
+    const Index h = policy.context_length();
+    if (h < 1)
+      throw ValueError("odm::rl::context_length: policy for body '" + policy.morphology().name +
+                       "' declares a context of " + std::to_string(h) + " steps; needs >= 1");
+    return h;
+  } else {
+    return 1;
+  }
+}
 
 // Anything that chooses actions for a batch of observations (B x n_s in, B x n_a out): a
 // GaussianActor over an ActorCritic, or the RandomPolicy baseline. Actions are returned as the

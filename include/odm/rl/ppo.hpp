@@ -3,13 +3,15 @@
 //
 // One iteration (iterate()):
 //   1. rollout: T steps of the N copies; each step is one batched policy forward for all N
-//      observations (GaussianActor), actions sampled with the trainer's RNG, stored unclipped,
-//      clipped to the action bounds for the environment;
+//      copies' context windows (GaussianActor; a window is the copy's last H steps, H the
+//      policy's context length, 1 for an MLP: docs/design/0039), actions sampled with the
+//      trainer's RNG, stored unclipped, clipped to the action bounds for the environment;
 //   2. values of the observation after the last step and of every truncated episode's final
-//      observation (batched, after the rollout), then GAE;
-//   3. epochs x minibatches: gather a random minibatch, normalise its advantages, forward the
-//      PPO loss, backward, clip the gradient norm, AdamW step, with the learning rate annealed
-//      if asked; stop the epochs early when approx_kl exceeds 1.5 target_kl (SB3's rule).
+//      observation (batched, after the rollout, each in its window), then GAE;
+//   3. epochs x minibatches: gather a random minibatch of windows (PpoMinibatch), normalise its
+//      advantages, forward the PPO loss, backward, clip the gradient norm, AdamW step, with the
+//      learning rate annealed if asked; stop the epochs early when approx_kl exceeds
+//      1.5 target_kl (SB3's rule).
 // A NaN or infinity in a parameter, an observation, a reward, an action, the loss or a gradient
 // raises odm::ValueError naming the iteration, where it was found and which parameter. A bad
 // loss or gradient is caught before its optimizer step, so no step is taken with it; a
@@ -27,6 +29,7 @@
 #include <memory>
 #include <numeric>
 #include <random>
+#include <span>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -36,37 +39,14 @@
 #include "odm/optim/adam.hpp"
 #include "odm/optim/clip.hpp"
 #include "odm/rl/gaussian_actor.hpp"
+#include "odm/rl/iteration_stats.hpp"
+#include "odm/rl/observation_window.hpp"
 #include "odm/rl/ppo_config.hpp"
 #include "odm/rl/ppo_loss.hpp"
+#include "odm/rl/ppo_minibatch.hpp"
 #include "odm/rl/rollout_buffer.hpp"
 
 namespace odm::rl {
-
-// One iteration's numbers, named as SB3 logs them (time/..., rollout/..., train/...).
-struct IterationStats {
-  long iteration = 0;             // 1-based
-  long total_timesteps = 0;       // time/total_timesteps
-  double fps = 0;                 // time/fps: steps per second since the first iteration
-  double time_elapsed = 0;        // time/time_elapsed, seconds
-  double ep_rew_mean = std::numeric_limits<double>::quiet_NaN();  // rollout/ep_rew_mean (last 100)
-  double ep_len_mean = std::numeric_limits<double>::quiet_NaN();  // rollout/ep_len_mean
-  long episodes = 0;              // episodes finished so far
-  double approx_kl = 0;           // train/approx_kl
-  double clip_fraction = 0;       // train/clip_fraction
-  double entropy_loss = 0;        // train/entropy_loss (minus the mean entropy)
-  double value_loss = 0;          // train/value_loss
-  double policy_gradient_loss = 0;  // train/policy_gradient_loss (minus the clipped surrogate)
-  double kl_penalty = 0;          // mean KL(old || new) when beta != 0
-  double loss = 0;                // train/loss, the last minibatch's
-  double explained_variance = 0;  // train/explained_variance
-  double learning_rate = 0;       // train/learning_rate
-  double std = 0;                 // train/std: mean of exp(log_std)
-  double clip_range = 0;          // train/clip_range
-  long n_updates = 0;             // train/n_updates: gradient steps so far
-  int epochs_run = 0;             // < epochs when approx-KL stopped the iteration early
-  double rollout_seconds = 0;     // this iteration's time in the rollout (environment + acting)
-  double update_seconds = 0;      // ... and in the update (GAE excluded: it is in the rollout)
-};
 
 template <env::VectorEnvironment Env, ActorCritic P>
 class Ppo {
@@ -77,7 +57,7 @@ class Ppo {
       : env_(env), policy_(policy), config_(validated(std::move(config))), seed_(seed), rng_(seed),
         actor_(policy, env.size()),
         buffer_(config_.steps_per_env, env.size(), env.morphology().flat_obs_size(),
-                env.morphology().flat_action_size()),
+                env.morphology().flat_action_size(), context_length(policy)),
         params_(policy.parameters()),
         optimizer_(params_, {.lr = config_.lr, .eps = config_.adam_eps,
                              .weight_decay = config_.weight_decay}) {
@@ -94,13 +74,12 @@ class Ppo {
     if (config_.minibatch > samples)
       throw ValueError("odm::rl::Ppo: minibatch " + std::to_string(config_.minibatch) +
                        " exceeds the rollout's " + std::to_string(samples) + " samples");
-    full_ = std::make_unique<Learner>(*this, config_.minibatch);
+    full_ = std::make_unique<Minibatch>(policy_, m, config_.minibatch, config_.loss);
     if (const Index rest = samples % config_.minibatch; rest > 0)
-      tail_ = std::make_unique<Learner>(*this, rest);
+      tail_ = std::make_unique<Minibatch>(policy_, m, rest, config_.loss);
     order_.resize(std::size_t(samples));
     env_actions_.setZero(env.size(), m.flat_action_size());
-    scratch_observations_.setZero(env.size(), m.flat_obs_size());
-    recent_.resize(kRecentEpisodes);
+    windows_ = std::make_unique<ObservationWindow<S>>(m, env.size(), buffer_.context());
     residuals_.setZero(samples);
   }
   Ppo(const Ppo&) = delete;
@@ -127,6 +106,7 @@ class Ppo {
       throw UsageError("odm::rl::Ppo: anneal_lr needs the run's length; call plan() or learn()");
     if (!started_) {
       env_.reset(seed_);
+      buffer_.restart_episodes();  // windows start empty
       start_time_ = Clock::now();
       started_ = true;
     }
@@ -155,22 +135,19 @@ class Ppo {
     seed_ += std::uint64_t(iteration);
   }
 
-  // The run's own state for an exact resume: counters, the sampling RNG and the recent episodes
-  // behind ep_rew_mean. After load_state(r, /*environment_restored=*/true) the next iterate()
+  // The run's own state for an exact resume: counters, the sampling RNG, the recent episodes
+  // behind ep_rew_mean and, for a policy of context H > 1, the last H - 1 steps the next
+  // rollout's windows reach back to (nothing for an MLP). After load_state(r, /*environment_restored=*/true) the next iterate()
   // continues from the environment as it stands (restored from its snapshot) instead of
   // resetting it, so the run goes on bit for bit; with false it behaves as resume_at().
   void save_state(io::StateWriter& w) const {
     w.u64("ppo.iteration", std::uint64_t(iteration_));
     w.u64("ppo.timesteps", std::uint64_t(timesteps_));
     w.u64("ppo.n_updates", std::uint64_t(n_updates_));
-    w.u64("ppo.episodes", std::uint64_t(episodes_));
+    w.u64("ppo.episodes", std::uint64_t(recent_.episodes()));
     w.engine("ppo.rng", rng_);
-    w.u64("ppo.recent_next", recent_next_);
-    w.u64("ppo.recent_count", recent_count_);
-    for (std::size_t k = 0; k < recent_count_; ++k) {
-      w.f64("ppo.recent_return", recent_[k].episode_return);
-      w.u64("ppo.recent_length", std::uint64_t(recent_[k].length));
-    }
+    recent_.save(w);
+    buffer_.save_history(w);
   }
   void load_state(io::StateReader& r, bool environment_restored) {
     const long iteration = long(r.u64("ppo.iteration")), timesteps = long(r.u64("ppo.timesteps"));
@@ -182,18 +159,11 @@ class Ppo {
     } else {
       resume_at(iteration, timesteps, n_updates);
     }
-    episodes_ = long(r.count("ppo.episodes", std::int64_t(1) << 53));
+    recent_.set_episodes(long(r.count("ppo.episodes", std::int64_t(1) << 53)));
     r.engine("ppo.rng", rng_);
-    recent_next_ = std::size_t(r.count("ppo.recent_next", std::int64_t(kRecentEpisodes) - 1));
-    recent_count_ = std::size_t(r.count("ppo.recent_count", std::int64_t(kRecentEpisodes)));
-    if (recent_count_ < kRecentEpisodes && recent_next_ != recent_count_)  // the ring fills in order
-      throw ValueError(r.what() + ": recent-episode ring at " + std::to_string(recent_next_) +
-                       " with " + std::to_string(recent_count_) + " episodes");
-    for (std::size_t k = 0; k < recent_count_; ++k) {
-      recent_[k].episode_return = r.f64("ppo.recent_return");
-      recent_[k].length = r.count("ppo.recent_length", Index(1) << 53);
-    }
-    summarize_episodes();
+    recent_.load(r);
+    buffer_.load_history(r);  // without the environment it is read and then dropped at the reset
+    recent_.summarize(stats_);
     stats_.iteration = iteration_;
     stats_.total_timesteps = timesteps_;
     stats_.n_updates = n_updates_;
@@ -208,8 +178,6 @@ class Ppo {
   std::mt19937_64& rng() { return rng_; }
 
  private:
-  static constexpr std::size_t kRecentEpisodes = 100;  // SB3's ep_info_buffer
-
   void set_counters(long iteration, long timesteps, long n_updates) {
     if (iteration < 0 || timesteps < 0 || n_updates < 0)
       throw ValueError("odm::rl::Ppo: negative counters to resume at");
@@ -223,17 +191,7 @@ class Ppo {
     return c;
   }
 
-  // One minibatch size's graph: the policy's network, the loss, and the gathered inputs.
-  struct Learner {
-    Learner(Ppo& ppo, Index rows)
-        : net(ppo.policy_.build(graph, rows)),
-          loss(build_ppo_loss<S>(graph, net.heads, ppo.config_.loss)),
-          observations(rows, ppo.env_.morphology().flat_obs_size()) {}
-    ad::Graph<S> graph;
-    typename P::Network net;
-    PpoLoss<S> loss;
-    RowMatrix<S> observations;
-  };
+  using Minibatch = PpoMinibatch<P>;
 
   std::string where() const { return "odm::rl::Ppo: iteration " + std::to_string(iteration_); }
 
@@ -254,8 +212,9 @@ class Ppo {
       if (!obs.allFinite()) throw ValueError(where() + ", step " + std::to_string(t) +
                                              ": an observation holds a NaN or infinity (copy " +
                                              std::to_string(first_bad_row(obs)) + ")");
-      buffer_.observations_at(t) = obs.template cast<S>();
-      actor_.forward(buffer_.observations_at(t));
+      buffer_.store_observations(t, obs);
+      buffer_.fill_step_windows(t, *windows_);
+      actor_.forward(windows_->view());
       actor_.sample(rng_, false, buffer_.actions_at(t),
                     std::span<double>(buffer_.log_probs.row(t).data(), std::size_t(N)));
       buffer_.means_at(t) = actor_.mean();
@@ -271,6 +230,7 @@ class Ppo {
                          ": the policy's action is NaN or infinite (copy " +
                          std::to_string(first_bad_row(env_actions_)) + ")");
       clip_to_bounds(m, env_actions_);
+      buffer_.store_executed_actions(t, env_actions_);
       env_.step(env_actions_);
       const Eigen::VectorXd& r = env_.rewards();
       for (Index i = 0; i < N; ++i) {
@@ -283,16 +243,20 @@ class Ppo {
           buffer_.record_termination(t, i);
         else if (truncated)
           buffer_.record_truncation(t, i, env_.final_observation(i).flat.transpose());
-        if (terminated || truncated) remember_episode(env_.episode(i));
+        if (terminated || truncated) recent_.add(env_.episode(i));
       }
     }
     timesteps_ += long(T * N);
-    // Bootstrap values: the observation after the last step, then every truncation, N at a time.
-    buffer_.last_values = value_of(env_.flat_observations().template cast<S>());
+    // Bootstrap values: the observation after the last step, then every truncation, N at a time
+    // (rows past `count` keep older windows, whose values are not read).
+    for (Index i = 0; i < N; ++i)
+      buffer_.fill_next_window(i, env_.flat_observations().row(i), *windows_, i);
+    actor_.forward(windows_->view());
+    buffer_.last_values = actor_.value().template cast<double>();
     for (Index begin = 0; begin < buffer_.truncations(); begin += N) {
       const Index count = std::min(N, buffer_.truncations() - begin);
-      scratch_observations_.topRows(count) = buffer_.truncated_observations(begin, count);
-      actor_.forward(scratch_observations_);
+      for (Index k = 0; k < count; ++k) buffer_.fill_truncated_window(begin + k, *windows_, k);
+      actor_.forward(windows_->view());
       const auto v = actor_.value();
       for (Index k = 0; k < count; ++k) buffer_.set_final_value(begin + k, double(v(k, 0)));
     }
@@ -300,40 +264,13 @@ class Ppo {
         !buffer_.values.allFinite())
       throw ValueError(where() + ": the value head returned a NaN or infinity");
     buffer_.compute_advantages(config_.gamma, config_.lambda);
-    summarize_episodes();
-  }
-
-  // ep_rew_mean and ep_len_mean over the recent episodes (SB3's window).
-  void summarize_episodes() {
-    stats_.episodes = episodes_;
-    if (recent_count_ > 0) {
-      double ret = 0, len = 0;
-      for (std::size_t k = 0; k < recent_count_; ++k)
-        ret += recent_[k].episode_return, len += double(recent_[k].length);
-      stats_.ep_rew_mean = ret / double(recent_count_);
-      stats_.ep_len_mean = len / double(recent_count_);
-    }
-  }
-
-  template <class X>
-  const Eigen::VectorXd& value_of(const X& observations) {
-    scratch_observations_ = observations;
-    actor_.forward(scratch_observations_);
-    scratch_values_ = actor_.value().template cast<double>();
-    return scratch_values_;
+    recent_.summarize(stats_);
   }
 
   static Index first_bad_row(const RowMatrix<double>& m) {
     for (Index i = 0; i < m.rows(); ++i)
       if (!m.row(i).allFinite()) return i;
     return -1;
-  }
-
-  void remember_episode(const env::EpisodeEnd& e) {
-    recent_[recent_next_] = e;
-    recent_next_ = (recent_next_ + 1) % kRecentEpisodes;
-    recent_count_ = std::min(recent_count_ + 1, kRecentEpisodes);
-    ++episodes_;
   }
 
   void update() {
@@ -350,8 +287,9 @@ class Ppo {
       ++epochs_run;
       Index mb = 0;
       for (Index begin = 0; begin < samples; begin += config_.minibatch, ++mb) {
-        Learner& L = samples - begin >= config_.minibatch ? *full_ : *tail_;
-        gather(L, begin);
+        Minibatch& L = samples - begin >= config_.minibatch ? *full_ : *tail_;
+        L.gather(policy_, buffer_, std::span<const Index>(order_).subspan(std::size_t(begin)),
+                 config_.normalize_advantage);
         L.graph.forward();
         const PpoLoss<S>& loss = L.loss;
         const double total = double(loss.total.value()(0, 0));
@@ -406,39 +344,6 @@ class Ppo {
     stats_.std = double(ls.template cast<double>().array().exp().mean());
   }
 
-  // Copies minibatch rows order_[begin, begin + rows) into the learner's inputs.
-  void gather(Learner& L, Index begin) {
-    const Index rows = L.observations.rows();
-    PpoLoss<S>& loss = L.loss;
-    auto actions = loss.actions.value();
-    auto old_lp = loss.old_log_probs.value();
-    auto adv = loss.advantages.value();
-    auto ret = loss.returns.value();
-    auto old_v = loss.old_values.value();
-    auto old_mean = loss.old_means.value();
-    auto old_ls = loss.old_log_stds.value();
-    for (Index r = 0; r < rows; ++r) {
-      const Index k = order_[std::size_t(begin + r)];
-      L.observations.row(r) = buffer_.observations.row(k);
-      actions.row(r) = buffer_.actions.row(k);
-      old_mean.row(r) = buffer_.means.row(k);
-      old_ls.row(r) = buffer_.log_stds.row(k);
-      old_lp(r, 0) = S(buffer_.log_probs.data()[k]);
-      adv(r, 0) = S(buffer_.advantages.data()[k]);
-      ret(r, 0) = S(buffer_.returns.data()[k]);
-      old_v(r, 0) = S(buffer_.values.data()[k]);
-    }
-    if (config_.normalize_advantage && rows > 1) {  // torch's unbiased std, as SB3
-      const double mean = adv.template cast<double>().mean();
-      const double var = (adv.template cast<double>().array() - mean).square().sum() /
-                         double(rows - 1);
-      adv = ((adv.template cast<double>().array() - mean) / (std::sqrt(var) + 1e-8))
-                .template cast<S>()
-                .matrix();
-    }
-    policy_.set_observations(L.net, ObservationBatch<S>{env_.morphology(), L.observations});
-  }
-
   double current_lr() const {
     if (!config_.anneal_lr) return config_.lr;
     const double frac = 1.0 - double(iteration_ - 1) / double(planned_iterations_);
@@ -465,14 +370,12 @@ class Ppo {
   RolloutBuffer<S> buffer_;
   std::vector<nn::NamedParam<S>> params_;
   optim::AdamW<S> optimizer_;
-  std::unique_ptr<Learner> full_, tail_;
+  std::unique_ptr<Minibatch> full_, tail_;
   std::vector<Index> order_;
   RowMatrix<double> env_actions_;
-  RowMatrix<S> scratch_observations_;
-  Eigen::VectorXd scratch_values_, residuals_;
-  std::vector<env::EpisodeEnd> recent_;
-  std::size_t recent_next_ = 0, recent_count_ = 0;
-  long episodes_ = 0;
+  std::unique_ptr<ObservationWindow<S>> windows_;  // the N copies' windows for acting
+  Eigen::VectorXd residuals_;
+  RecentEpisodes recent_;
   long iteration_ = 0, timesteps_ = 0, timesteps_at_start_ = 0, n_updates_ = 0;
   long planned_iterations_ = 0;
   bool started_ = false;

@@ -1,8 +1,17 @@
-// RolloutBuffer: one PPO iteration's experience, T steps of N copies, allocated once.
+// RolloutBuffer: one PPO iteration's experience, T steps of N copies, allocated once, and each
+// sample's context window (docs/design/0039).
 //
 // Sample rows are ordered step-major: row t * N + i is copy i at step t, so the N rows of one
 // step are contiguous and are written by one batched policy call. Per-sample scalars (rewards,
 // values, log-probs, advantages, ...) are T x N matrices in the same order.
+//
+// Windows: a policy of context H sees, at step t, copy i's steps t - H + 1 .. t. The buffer keeps
+// the observations and executed actions of the H - 1 steps before the rollout (the end of the
+// previous one) in front of its own, and per sample how many earlier steps of its episode the
+// window holds (its age, at most H - 1); a window step further back is invalid. Acting, the
+// minibatches and the bootstrap values all read windows through fill_window, so a minibatch
+// sample sees exactly the window the rollout acted on. With H = 1 there is no history: nothing
+// is carried, nothing is snapshotted, and a window is the sample's observation row.
 //
 // A truncated episode is bootstrapped with V(final observation). Those observations are kept
 // here and valued after the rollout, in batches, with the same (not yet updated) parameters:
@@ -13,22 +22,28 @@
 #include <cstddef>
 #include <vector>
 
+#include "odm/io/state_stream.hpp"
 #include "odm/rl/gae.hpp"
+#include "odm/rl/observation_window.hpp"
 
 namespace odm::rl {
 
 template <class S>
 class RolloutBuffer {
  public:
-  RolloutBuffer(Index steps, Index copies, Index observation_size, Index action_size)
-      : steps_(steps), copies_(copies) {
-    if (steps <= 0 || copies <= 0 || observation_size <= 0 || action_size <= 0)
-      throw ValueError("odm::rl::RolloutBuffer: steps, copies, observation and action sizes "
-                       "must be positive (got " + std::to_string(steps) + ", " +
+  RolloutBuffer(Index steps, Index copies, Index observation_size, Index action_size,
+                Index context = 1)
+      : steps_(steps), copies_(copies), history_(context - 1) {
+    if (steps <= 0 || copies <= 0 || observation_size <= 0 || action_size <= 0 || context <= 0)
+      throw ValueError("odm::rl::RolloutBuffer: steps, copies, observation and action sizes and "
+                       "context must be positive (got " + std::to_string(steps) + ", " +
                        std::to_string(copies) + ", " + std::to_string(observation_size) + ", " +
-                       std::to_string(action_size) + ")");
+                       std::to_string(action_size) + ", " + std::to_string(context) + ")");
     const Index n = steps * copies;
-    observations.setZero(n, observation_size);
+    window_observations_.setZero((history_ + steps) * copies, observation_size);
+    window_actions_.setZero(history_ > 0 ? (history_ + steps) * copies : 0, action_size);
+    ages_.assign(std::size_t(n), 0);
+    carried_ages_.assign(std::size_t(copies), 0);
     actions.setZero(n, action_size);
     means.setZero(n, action_size);
     log_stds.setZero(n, action_size);
@@ -44,20 +59,91 @@ class RolloutBuffer {
   Index steps() const { return steps_; }
   Index copies() const { return copies_; }
   Index samples() const { return steps_ * copies_; }
-  Index observation_size() const { return observations.cols(); }
+  Index context() const { return history_ + 1; }
+  Index observation_size() const { return window_observations_.cols(); }
   Index action_size() const { return actions.cols(); }
   Index row(Index t, Index i) const { return t * copies_ + i; }
 
-  // The N sample rows of step t.
-  auto observations_at(Index t) { return observations.middleRows(t * copies_, copies_); }
+  // The policy's inputs of the rollout's samples (T * N rows, after any normalisation), and
+  // the N rows of step t.
+  auto observations() const { return window_observations_.bottomRows(samples()); }
+  auto observations_at(Index t) const { return window_observations_.middleRows(ext(t), copies_); }
   auto actions_at(Index t) { return actions.middleRows(t * copies_, copies_); }
   auto means_at(Index t) { return means.middleRows(t * copies_, copies_); }
   auto log_stds_at(Index t) { return log_stds.middleRows(t * copies_, copies_); }
+  // Earlier steps of sample (t, i)'s episode in its window (0 .. H - 1).
+  Index age(Index t, Index i) const { return ages_[std::size_t(row(t, i))]; }
 
-  // Starts a new rollout: forgets the truncations of the last one.
+  // Starts a new rollout: forgets the truncations of the last one and carries its last H - 1
+  // steps in front of the new one.
   void clear() {
+    if (filled_) carry_history();
+    filled_ = true;
     truncations_ = 0;
     std::fill(ends.begin(), ends.end(), StepEnd::none);
+  }
+  // Every copy starts a new episode at step 0 of the next rollout (the environment was reset).
+  void restart_episodes() {
+    std::fill(carried_ages_.begin(), carried_ages_.end(), Index(0));
+    filled_ = false;
+  }
+
+  // Step t's observations (N x n_s), read after the steps before it have recorded their ends.
+  template <class D>
+  void store_observations(Index t, const Eigen::MatrixBase<D>& observations) {
+    window_observations_.middleRows(ext(t), copies_) = observations.template cast<S>();
+    for (Index i = 0; i < copies_; ++i) ages_[std::size_t(row(t, i))] = next_age(t - 1, i);
+  }
+  // The actions the environment executed at step t (clipped): later windows' previous actions.
+  template <class D>
+  void store_executed_actions(Index t, const Eigen::MatrixBase<D>& executed) {
+    if (history_ > 0) window_actions_.middleRows(ext(t), copies_) = executed.template cast<S>();
+  }
+
+  // Sample b of `out` becomes copy i's window whose current step is step t (0 <= t <= T; t = T
+  // is the step after the rollout), with observation `current` and `age` earlier steps of its
+  // episode. Steps before t come from the buffer.
+  template <class D>
+  void fill_window(Index t, Index i, Index age, const Eigen::MatrixBase<D>& current,
+                   ObservationWindow<S>& out, Index b) const {
+    const Index H = history_ + 1;
+    for (Index h = 0; h < H; ++h) {
+      const Index back = H - 1 - h;  // steps before the current one
+      const bool valid = back <= age;
+      out.valid(b, h) = valid;
+      auto obs = out.flat.row(b * H + h);
+      if (back == 0)
+        obs = current.template cast<S>();
+      else if (valid)
+        obs = window_observations_.row(ext(t - back) + i);
+      else
+        obs.setZero();
+      if (history_ == 0) continue;
+      auto previous = out.previous_actions.row(b * H + h);
+      if (h > 0 && back + 1 <= age)  // the step before it is in the window and the episode
+        previous = window_actions_.row(ext(t - back - 1) + i);
+      else
+        previous.setZero();
+    }
+  }
+  // The window sample (t, i) was acted on.
+  void fill_window(Index t, Index i, ObservationWindow<S>& out, Index b) const {
+    fill_window(t, i, age(t, i), window_observations_.row(ext(t) + i), out, b);
+  }
+  // The N windows of step t, one per copy.
+  void fill_step_windows(Index t, ObservationWindow<S>& out) const {
+    for (Index i = 0; i < copies_; ++i) fill_window(t, i, out, i);
+  }
+  // Copy i's window after the rollout's last step, whose current observation is `observation`.
+  template <class D>
+  void fill_next_window(Index i, const Eigen::MatrixBase<D>& observation,
+                        ObservationWindow<S>& out, Index b) const {
+    fill_window(steps_, i, next_age(steps_ - 1, i), observation, out, b);
+  }
+  // The window that ends in the k-th kept truncation's final observation.
+  void fill_truncated_window(Index k, ObservationWindow<S>& out, Index b) const {
+    const Index r = truncated_row(k), t = r / copies_, i = r % copies_;
+    fill_window(t + 1, i, std::min(age(t, i) + 1, history_), truncated_observations_.row(k), out, b);
   }
 
   // Copy i's episode ended by termination at step t (no bootstrap).
@@ -87,8 +173,42 @@ class RolloutBuffer {
                 returns);
   }
 
+  // What the next rollout's windows need from before it (H > 1 only: a one-step window has no
+  // history, and nothing is written): the last H - 1 steps' observations and executed actions
+  // and each copy's age. For an exact resume (docs/design/0038).
+  void save_history(io::StateWriter& w) const {
+    if (history_ == 0) return;
+    const Index from = filled_ ? steps_ : 0;  // where the next rollout's history stands now
+    w.u64("rollout.context", std::uint64_t(history_ + 1));
+    for (Index i = 0; i < copies_; ++i)
+      w.u64("rollout.age", std::uint64_t(filled_ ? next_age(steps_ - 1, i)
+                                                  : carried_ages_[std::size_t(i)]));
+    const auto obs = window_observations_.middleRows(from * copies_, history_ * copies_);
+    const auto act = window_actions_.middleRows(from * copies_, history_ * copies_);
+    const std::vector<double> o(obs.data(), obs.data() + obs.size());  // float -> double: exact
+    const std::vector<double> a(act.data(), act.data() + act.size());
+    w.f64s("rollout.history_observations", o);
+    w.f64s("rollout.history_actions", a);
+  }
+  void load_history(io::StateReader& r) {
+    if (history_ == 0) return;
+    const std::uint64_t h = r.u64("rollout.context");
+    if (h != std::uint64_t(history_ + 1))
+      throw ValueError(r.what() + ": field 'rollout.context' is " + std::to_string(h) +
+                       ", this policy's context is " + std::to_string(history_ + 1));
+    for (Index i = 0; i < copies_; ++i)
+      carried_ages_[std::size_t(i)] = Index(r.count("rollout.age", std::int64_t(history_)));
+    auto obs = window_observations_.topRows(history_ * copies_);
+    auto act = window_actions_.topRows(history_ * copies_);
+    std::vector<double> o(std::size_t(obs.size())), a(std::size_t(act.size()));
+    r.f64s("rollout.history_observations", o);
+    r.f64s("rollout.history_actions", a);
+    for (Index k = 0; k < obs.size(); ++k) obs.data()[k] = S(o[std::size_t(k)]);
+    for (Index k = 0; k < act.size(); ++k) act.data()[k] = S(a[std::size_t(k)]);
+    filled_ = false;  // the loaded history is already in front of the next rollout
+  }
+
   // Per sample row (T * N rows).
-  RowMatrix<S> observations;  // the policy's input (after any observation normalisation)
   RowMatrix<S> actions;       // as sampled, before clipping to the action bounds
   RowMatrix<S> means;         // the rollout policy's action mean ...
   RowMatrix<S> log_stds;      // ... and log-std, for the KL penalty
@@ -98,7 +218,31 @@ class RolloutBuffer {
   Eigen::VectorXd last_values;  // N: V(observation after the last step)
 
  private:
+  // First row of step t (-(H - 1) <= t < T) in the window storage.
+  Index ext(Index t) const { return (t + history_) * copies_; }
+  // The age of copy i's step t + 1 (t = -1: the rollout's first step).
+  Index next_age(Index t, Index i) const {
+    if (t < 0) return carried_ages_[std::size_t(i)];
+    if (ends[std::size_t(row(t, i))] != StepEnd::none) return 0;
+    return std::min(age(t, i) + 1, history_);
+  }
+  // The last H - 1 steps move in front of the rollout (overlapping when T < H - 1: the copy
+  // runs forwards from a later source, which is safe), and the ages roll on.
+  void carry_history() {
+    if (history_ == 0) return;
+    for (Index i = 0; i < copies_; ++i) carried_ages_[std::size_t(i)] = next_age(steps_ - 1, i);
+    const Index from = steps_ * copies_, rows = history_ * copies_;
+    for (RowMatrix<S>* m : {&window_observations_, &window_actions_})
+      std::copy(m->data() + from * m->cols(), m->data() + (from + rows) * m->cols(), m->data());
+  }
+
   Index steps_, copies_;
+  Index history_;  // H - 1
+  RowMatrix<S> window_observations_;  // (H - 1 + T) * N rows: the carried steps, then the rollout's
+  RowMatrix<S> window_actions_;       // the same rows, executed actions; 0 rows when H = 1
+  std::vector<Index> ages_;           // T * N
+  std::vector<Index> carried_ages_;   // N: the age of each copy's first step in this rollout
+  bool filled_ = false;               // a rollout was stored since the history was last set
   RowMatrix<S> truncated_observations_;
   std::vector<Index> truncated_rows_;
   Index truncations_ = 0;

@@ -1,0 +1,71 @@
+// PpoMinibatch: one minibatch size's graph for the PPO update: the policy's network for B
+// windows, the PPO loss on its heads, and the windows themselves. gather() copies the rollout
+// samples a shuffled order names into the loss inputs and, through RolloutBuffer::fill_window,
+// their windows, so the update reads every sample as the rollout acted on it.
+#pragma once
+
+#include <cmath>
+#include <span>
+
+#include "odm/ad/graph.hpp"
+#include "odm/rl/observation_window.hpp"
+#include "odm/rl/policy.hpp"
+#include "odm/rl/ppo_loss.hpp"
+#include "odm/rl/rollout_buffer.hpp"
+
+namespace odm::rl {
+
+template <ActorCritic P>
+struct PpoMinibatch {
+  using S = typename P::Scalar;
+
+  PpoMinibatch(P& policy, const env::Morphology& morphology, Index rows,
+               const PpoLossOptions& options)
+      : net(policy.build(graph, rows)),
+        loss(build_ppo_loss<S>(graph, net.heads, options)),
+        windows(morphology, rows, context_length(policy)) {}
+
+  Index rows() const { return windows.batch(); }
+
+  // Fills the inputs from samples[0, rows) of the buffer (step-major sample rows), then hands the
+  // policy its windows. With normalize_advantage the minibatch's advantages are normalised with
+  // torch's unbiased std, as SB3 does.
+  void gather(P& policy, const RolloutBuffer<S>& buffer, std::span<const Index> samples,
+              bool normalize_advantage) {
+    const Index B = rows(), N = buffer.copies();
+    auto actions = loss.actions.value();
+    auto old_lp = loss.old_log_probs.value();
+    auto adv = loss.advantages.value();
+    auto ret = loss.returns.value();
+    auto old_v = loss.old_values.value();
+    auto old_mean = loss.old_means.value();
+    auto old_ls = loss.old_log_stds.value();
+    for (Index r = 0; r < B; ++r) {
+      const Index k = samples[std::size_t(r)];
+      buffer.fill_window(k / N, k % N, windows, r);
+      actions.row(r) = buffer.actions.row(k);
+      old_mean.row(r) = buffer.means.row(k);
+      old_ls.row(r) = buffer.log_stds.row(k);
+      old_lp(r, 0) = S(buffer.log_probs.data()[k]);
+      adv(r, 0) = S(buffer.advantages.data()[k]);
+      ret(r, 0) = S(buffer.returns.data()[k]);
+      old_v(r, 0) = S(buffer.values.data()[k]);
+    }
+    if (normalize_advantage && B > 1) {
+      const double mean = adv.template cast<double>().mean();
+      const double var = (adv.template cast<double>().array() - mean).square().sum() /
+                         double(B - 1);
+      adv = ((adv.template cast<double>().array() - mean) / (std::sqrt(var) + 1e-8))
+                .template cast<S>()
+                .matrix();
+    }
+    policy.set_observations(net, windows.view());
+  }
+
+  ad::Graph<S> graph;
+  typename P::Network net;
+  PpoLoss<S> loss;
+  ObservationWindow<S> windows;
+};
+
+}  // namespace odm::rl
