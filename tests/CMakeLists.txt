@@ -146,6 +146,8 @@ odm_test(rl_ppo_test)
 target_link_libraries(rl_ppo_test PRIVATE Threads::Threads)
 odm_test(rl_learning_test)
 target_link_libraries(rl_learning_test PRIVATE Threads::Threads)
+odm_test(rl_window_test)
+target_link_libraries(rl_window_test PRIVATE Threads::Threads)
 
 # The example trainer (examples/trainer, program `odm`): a short run, evaluation of its checkpoint,
 # the Random baseline, refusals by name, and Ctrl-C then --resume.
