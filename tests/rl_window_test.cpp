@@ -270,7 +270,12 @@ TEST_P(Windows, AreTheCopiesHistoryAndMinibatchesSeeWhatTheRolloutSaw) {
 // Minibatch sizes are chosen so that no minibatch (nor the tail) has N = 3 samples.
 INSTANTIATE_TEST_SUITE_P(Rollouts, Windows,
                          ::testing::Values(WindowCase{3, 5, 5}, WindowCase{4, 2, 4},
-                                           WindowCase{2, 7, 5}));
+                                           WindowCase{2, 7, 5}),
+                         [](const ::testing::TestParamInfo<WindowCase>& p) {
+                           return "H" + std::to_string(p.param.context) + "_T" +
+                                  std::to_string(p.param.steps) + "_minibatch" +
+                                  std::to_string(p.param.minibatch);
+                         });
 
 TEST(WindowMean, GradientsThroughTheWindowInDouble) {
   const env::Morphology m = test::flat_morphology("counter", kObs, kAct);
