@@ -37,8 +37,9 @@ namespace odm::rl {
 //   flat              (B H) x n_s   observations in the body's flat (Gymnasium) order;
 //   previous_actions  (B H) x n_a   row b H + h: the action taken at step h - 1 of the window
 //                                   (what the environment executed, within the action bounds);
-//                                   zero for h = 0 and at an episode's first step; empty when
-//                                   H = 1, whose window holds no action;
+//                                   zero where step h - 1 is outside the window or the episode
+//                                   (h = 0, an episode's first step); empty when H = 1, whose
+//                                   window holds no action;
 //   valid             B x H         false for steps before the episode start (their rows are
 //                                   zero); the current step is always valid.
 template <class S>
