@@ -1,4 +1,4 @@
-// History-aware rollouts (docs/design/0039): a policy of context H > 1 trained by the same Ppo
+// History-aware rollouts (docs/design/0041): a policy of context H > 1 trained by the same Ppo
 // as the MLP. A counting environment whose observation names (copy, episode, step, last action)
 // lets every window the policy is handed be checked against what must be in it: masks at episode
 // starts, steps carried across rollout boundaries, previous actions as executed, and minibatch

@@ -1,6 +1,6 @@
 // ObservationWindow: storage for B context windows of H steps, allocated once, that hands a
 // policy its ObservationBatch (the view). The rollout buffer fills one per step for acting and
-// PPO one per minibatch; the layout is ObservationBatch's (policy.hpp, docs/design/0039).
+// PPO one per minibatch; the layout is ObservationBatch's (policy.hpp, docs/design/0041).
 #pragma once
 
 #include "odm/rl/policy.hpp"

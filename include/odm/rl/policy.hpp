@@ -4,7 +4,7 @@
 // where the graph's outputs are (PolicyHeads): the Gaussian action mean (B x n_a), its log-std
 // (1 x n_a when state-independent, or B x n_a) and the state value (B x 1). Before each forward
 // the caller hands it the samples as an ObservationBatch: each sample's context window (its
-// copy's last H steps, docs/design/0039) plus the body's Morphology, which says which
+// copy's last H steps, docs/design/0041) plus the body's Morphology, which says which
 // (joint, feature) cell or exteroceptive entry each flat column is, so a per-joint policy (ODM)
 // builds its tokens from the same batch an MLP reads directly.
 //

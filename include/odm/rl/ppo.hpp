@@ -4,7 +4,7 @@
 // One iteration (iterate()):
 //   1. rollout: T steps of the N copies; each step is one batched policy forward for all N
 //      copies' context windows (GaussianActor; a window is the copy's last H steps, H the
-//      policy's context length, 1 for an MLP: docs/design/0039), actions sampled with the
+//      policy's context length, 1 for an MLP: docs/design/0041), actions sampled with the
 //      trainer's RNG, stored unclipped, clipped to the action bounds for the environment;
 //   2. values of the observation after the last step and of every truncated episode's final
 //      observation (batched, after the rollout, each in its window), then GAE;

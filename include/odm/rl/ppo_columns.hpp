@@ -5,7 +5,7 @@
 
 #include <vector>
 
-#include "odm/rl/ppo.hpp"
+#include "odm/rl/iteration_stats.hpp"
 #include "odm/run/progress_log.hpp"
 
 namespace odm::rl {

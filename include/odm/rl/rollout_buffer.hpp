@@ -1,5 +1,5 @@
 // RolloutBuffer: one PPO iteration's experience, T steps of N copies, allocated once, and each
-// sample's context window (docs/design/0039).
+// sample's context window (docs/design/0041).
 //
 // Sample rows are ordered step-major: row t * N + i is copy i at step t, so the N rows of one
 // step are contiguous and are written by one batched policy call. Per-sample scalars (rewards,
