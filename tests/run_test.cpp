@@ -137,6 +137,11 @@ TEST(ProgressLog, OneTableWritesTheHeaderAndRowsAndReadsThemBack) {
   EXPECT_EQ(slurp(file), "iter,loss\n1,0.5\n2,1\n3,1.5\n4,7\n");
   EXPECT_NE(error_of<ValueError>([&] { (void)resumed.column("nope"); }).find("no column 'nope'"),
             std::string::npos);
+  // Resumed into a folder without a log: a new one, header only.
+  run::ProgressLog<Stats> elsewhere((dir / "other.csv").string(), columns());
+  elsewhere.resume(3);
+  EXPECT_EQ(slurp(dir / "other.csv"), "iter,loss\n");
+  EXPECT_EQ(elsewhere.rows(), 0u);
 }
 
 TEST(ProgressLog, DamagedLogsAreRefusedByLineAndLeftAsTheyWere) {

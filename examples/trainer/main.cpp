@@ -23,13 +23,12 @@
 #include "../common/bodies.hpp"
 #include "../common/cli.hpp"
 #include "../common/config_text.hpp"
+#include "eval_command.hpp"
 #include "odm/io/progress.hpp"
 #include "odm/io/svg_plot.hpp"
-#include "odm/rl/evaluate.hpp"
 #include "odm/rl/mlp_actor_critic.hpp"
 #include "odm/rl/ppo.hpp"
 #include "odm/rl/ppo_columns.hpp"
-#include "odm/rl/random_policy.hpp"
 #include "odm/run/run_checkpoint.hpp"
 #include "odm/run/run_directory.hpp"
 #include "odm/run/stop_signal.hpp"
@@ -37,19 +36,7 @@
 namespace {
 
 using namespace odm;
-using Policy = rl::MlpActorCritic<float>;
-
-// A rollout that cannot fit in memory is refused by name before it is allocated.
-void check_rollout_fits(const rl::PpoConfig& c, Index copies, const env::Morphology& m) {
-  const double samples = double(c.steps_per_env) * double(copies);
-  const double bytes = samples * (8.0 * double(m.flat_obs_size()) + 16.0 * double(m.flat_action_size()) + 64);
-  const double memory = double(::sysconf(_SC_PHYS_PAGES)) * double(::sysconf(_SC_PAGE_SIZE));
-  if (bytes > 0.8 * memory)
-    throw std::invalid_argument("steps_per_env " + std::to_string(c.steps_per_env) + " x " +
-                                std::to_string(copies) + " copies: the rollout needs " +
-                                std::to_string(bytes / (1 << 30)) + " GiB, this machine has " +
-                                std::to_string(memory / (1 << 30)) + " GiB");
-}
+using examples::Policy;
 
 // What a checkpoint records besides tensors and the run state.
 template <class Ppo, class Envs>
@@ -117,7 +104,6 @@ int train(int argc, char** argv) {
   }
   return examples::with_body(body, [&]<class E>(const examples::Body<E>& b) -> int {
     examples::NormalizedEnvs<E> envs(b, copies, int(threads), config.gamma, config.normalization_clip);
-    check_rollout_fits(config, copies, envs.raw.morphology());
     run::RunDirectory dir(out);  // after the body: a bad body fails before files appear
     for (const auto& f : dir.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
     const std::string ckpt = dir.file("checkpoint.safetensors");
@@ -209,61 +195,6 @@ int train(int argc, char** argv) {
   });
 }
 
-int evaluate(int argc, char** argv) {
-  examples::Cli cli(argc, argv, "odm eval: run a trained policy (or the Random baseline) for N episodes");
-  const std::string checkpoint = cli.text("checkpoint", "");
-  const std::string algo = cli.text("algo", "ppo");
-  const std::string body_flag = cli.text("body", ""), unimal = cli.text("unimal", "");
-  std::string body = body_flag.empty() && unimal.empty() ? "" : examples::body_name(body_flag, unimal);
-  const long episodes = cli.integer("episodes", 20, 1, 1'000'000);
-  const long seed = cli.integer("seed", 12345, 0, 1L << 62);
-  const long copies = cli.integer("envs", 4, 1, 4096);
-  const long stochastic = cli.integer("stochastic", 0, 0, 1);
-  if (!cli.finish()) return 0;
-  rl::EvaluationResult r;
-  if (algo == "random") {
-    if (body.empty()) throw std::invalid_argument("--algo random needs --body");
-    examples::with_body(body, [&]<class E>(const examples::Body<E>& b) {
-      env::VectorEnv<E> venv(b.make, copies, 2);
-      rl::RandomPolicy random(venv.morphology());
-      r = rl::evaluate(venv, random, episodes, std::uint64_t(seed), false);
-      return 0;
-    });
-  } else if (algo == "ppo") {
-    if (checkpoint.empty()) throw std::invalid_argument("--checkpoint: needed to evaluate a PPO policy");
-    if (const std::string why = io::unreadable_reason(checkpoint); !why.empty())
-      throw std::invalid_argument("--checkpoint: " + why);
-    const auto meta = run::RunMetadata::read(checkpoint);
-    const std::string& trained = meta.text("odm.body");
-    if (!body.empty() && body != trained)
-      throw std::invalid_argument("--body: the checkpoint was trained on '" + printable(trained) +
-                                  "', not '" + body + "'");
-    body = trained;
-    const rl::PpoConfig config = examples::config_from_text(meta.text("odm.config"), checkpoint, {});
-    examples::with_body(body, [&]<class E>(const examples::Body<E>& b) {
-      examples::NormalizedEnvs<E> envs(b, copies, 2, config.gamma, config.normalization_clip);
-      Policy policy(envs.raw.morphology());
-      io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
-      rl::GaussianActor<Policy> actor(policy, copies);
-      if (config.normalize_observations) {
-        envs.obs.load_state(meta.normaliser("odm.obs_norm", envs.raw.morphology().flat_obs_size()));
-        envs.obs.set_training(false);
-        r = rl::evaluate(envs.obs, actor, episodes, std::uint64_t(seed), stochastic == 0);
-      } else {
-        r = rl::evaluate(envs.raw, actor, episodes, std::uint64_t(seed), stochastic == 0);
-      }
-      return 0;
-    });
-  } else {
-    throw std::invalid_argument("--algo: unknown algorithm '" + printable(algo) + "' (known: ppo, random)");
-  }
-  std::printf("%s on %s, %ld episodes (%s): return %.3f +- %.3f, length %.1f +- %.1f\n", algo.c_str(),
-              body.c_str(), episodes, algo == "random" ? "uniform actions"
-                                      : stochastic ? "stochastic" : "deterministic",
-              r.mean_return, r.std_return, r.mean_length, r.std_length);
-  return 0;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -277,7 +208,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (command == "train") return train(argc - 1, argv + 1);
-    if (command == "eval") return evaluate(argc - 1, argv + 1);
+    if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
     std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval)\n", printable(command).c_str());
     return 2;
   } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1

@@ -153,7 +153,7 @@ expect "an unknown setting lists the known ones" 2 "unknown setting 'gama' \\(kn
 printf 'steps_per_env = 1e12\n' > "$root/huge.cfg"
 expect "steps_per_env = 1e12" 2 "steps_per_env: '1e12' is not a whole number in \\[1, 100000000\\]" "${train[@]}" --config "$root/huge.cfg"
 printf 'steps_per_env = 100000000\n' > "$root/big.cfg"
-expect "a rollout larger than memory" 2 "steps_per_env 100000000 x 64 copies: the rollout needs .* GiB" \
+expect "a rollout larger than memory" 2 "100000000 steps x 64 copies \\(steps_per_env x copies\\) needs .* GiB, more than 80% of this machine's" \
   "$odm" train --body reacher2 --envs 64 --config "$root/big.cfg" --out "$root/x"
 printf 'epochs = 3000000000\n' > "$root/epochs.cfg"
 expect "epochs = 3000000000" 2 "epochs: '3000000000' is not a whole number in \\[1, 1000000\\]" "${train[@]}" --config "$root/epochs.cfg"

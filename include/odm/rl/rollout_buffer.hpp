@@ -18,7 +18,10 @@
 // the same numbers as valuing them on the spot, without a policy call per truncation.
 #pragma once
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdio>
 #include <cstddef>
 #include <vector>
 
@@ -39,6 +42,7 @@ class RolloutBuffer {
                        "context must be positive (got " + std::to_string(steps) + ", " +
                        std::to_string(copies) + ", " + std::to_string(observation_size) + ", " +
                        std::to_string(action_size) + ", " + std::to_string(context) + ")");
+    refuse_if_too_large(steps, copies, observation_size, action_size, context);
     const Index n = steps * copies;
     window_observations_.setZero((history_ + steps) * copies, observation_size);
     window_actions_.setZero(history_ > 0 ? (history_ + steps) * copies : 0, action_size);
@@ -54,6 +58,28 @@ class RolloutBuffer {
     last_values.setZero(copies);
     truncated_observations_.setZero(n, observation_size);
     truncated_rows_.assign(std::size_t(n), 0);
+  }
+
+  // The bytes the buffer allocates. A buffer beyond 80% of the machine's memory is refused by
+  // name before anything is allocated (not a std::bad_alloc, or the OOM killer, later).
+  static double bytes_needed(Index steps, Index copies, Index observation_size, Index action_size,
+                             Index context = 1) {
+    const double n = double(steps) * double(copies), w = n + double(context - 1) * double(copies);
+    const double obs = double(observation_size), act = double(action_size);
+    return double(sizeof(S)) * (w * obs + (context > 1 ? w * act : 0) + 3 * n * act + n * obs) +
+           n * (6 * sizeof(double) + sizeof(StepEnd) + 2 * sizeof(Index));
+  }
+  static void refuse_if_too_large(Index steps, Index copies, Index observation_size,
+                                  Index action_size, Index context) {
+    const double bytes = bytes_needed(steps, copies, observation_size, action_size, context);
+    const double memory = double(::sysconf(_SC_PHYS_PAGES)) * double(::sysconf(_SC_PAGE_SIZE));
+    if (memory > 0 && bytes > 0.8 * memory) {
+      char text[200];
+      std::snprintf(text, sizeof text, "needs %.1f GiB, more than 80%% of this machine's %.1f GiB",
+                    bytes / double(1 << 30), memory / double(1 << 30));
+      throw ValueError("odm::rl::RolloutBuffer: " + std::to_string(steps) + " steps x " +
+                       std::to_string(copies) + " copies (steps_per_env x copies) " + text);
+    }
   }
 
   Index steps() const { return steps_; }

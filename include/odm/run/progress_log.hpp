@@ -19,6 +19,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <filesystem>
 #include <functional>
 #include <sstream>
 #include <string>
@@ -58,8 +59,10 @@ class ProgressLog {
     file_ = io::AppendFile(path_);
   }
 
-  // A resumed run: keeps the rows whose key is at most `last_key`, in order.
+  // A resumed run: keeps the rows whose key is at most `last_key`, in order. A run resumed into
+  // another folder has no log there yet: it starts one.
   void resume(double last_key) {
+    if (!std::filesystem::exists(path_) && !std::filesystem::is_symlink(path_)) return start();
     rows_.clear();
     std::string kept = header_ + "\n";
     std::istringstream in(io::read_text_file(path_, "progress log"));
