@@ -305,10 +305,11 @@ TEST(MujocoTasks, CheetahAndSwimmerRewardNeverTerminate) {
 
 TEST(MujocoTasks, ReacherRewardUsesThePreStepDistance) {
   MujocoEnv env = make_gym_env("reacher");
-  set_state(env, {{0, 0.0}, {1, 0.0}, {2, 0.05}, {3, 0.1}});
+  set_state(env, {{0, 0.0}, {1, 0.0}, {2, 0.15}, {3, 0.0}});
   const mjModel* m = env.model();
   const int f = mj_name2id(m, mjOBJ_BODY, "fingertip"), t = mj_name2id(m, mjOBJ_BODY, "target");
-  // Arm straight along x: fingertip at (0.21, 0, 0.01); target at (0.1 + 0.05, -0.1 + 0.1, 0.01).
+  // Arm straight along x: fingertip at (0.21, 0, 0.01); the target slides' qpos is the target's
+  // position, as Gymnasium's (slides with ref 0.1 and -0.1 on a body at (0.1, -0.1)): (0.15, 0).
   EXPECT_NEAR(env.data()->xpos[3 * f], 0.21, 1e-12);
   EXPECT_NEAR(env.data()->xpos[3 * t], 0.15, 1e-12);
   EXPECT_NEAR(env.data()->xpos[3 * t + 1], 0.0, 1e-12);

@@ -29,8 +29,8 @@
       </body>
     </body>
     <body name="target" pos="0.1 -0.1 0.01">
-      <joint name="target_x" type="slide" axis="1 0 0" range="-0.27 0.27" armature="0" damping="0" stiffness="0"/>
-      <joint name="target_y" type="slide" axis="0 1 0" range="-0.27 0.27" armature="0" damping="0" stiffness="0"/>
+      <joint name="target_x" type="slide" axis="1 0 0" range="-0.27 0.27" ref="0.1" armature="0" damping="0" stiffness="0"/>
+      <joint name="target_y" type="slide" axis="0 1 0" range="-0.27 0.27" ref="-0.1" armature="0" damping="0" stiffness="0"/>
       <geom name="target" type="sphere" size="0.009" conaffinity="0" contype="0" rgba="0.9 0.2 0.2 1"/>
     </body>
   </worldbody>

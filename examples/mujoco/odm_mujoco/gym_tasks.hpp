@@ -155,7 +155,8 @@ class ForwardTask : public GymTask {
 };
 
 // Reacher-v4: -|fingertip - target| - |a|^2, computed before the action is simulated (as v4
-// does); a random goal within radius 0.2; 50 steps.
+// does); a goal uniform in the disk of radius 0.2 around the base (rejection sampling, as v4), set
+// as the target's position; 50 steps.
 class ReacherTask : public GymTask {
  public:
   ReacherTask()
@@ -182,8 +183,10 @@ class ReacherTask : public GymTask {
       gx = u(rng);
       gy = u(rng);
     } while (std::hypot(gx, gy) >= 0.2);
-    d->qpos[2] = m->qpos0[2] + gx;
-    d->qpos[3] = m->qpos0[3] + gy;
+    // As Gymnasium: the goal is the slides' qpos, not an offset from qpos0. The slides' ref (0.1,
+    // -0.1) equals the target body's rest position, so the target lands at the goal itself.
+    d->qpos[2] = gx;
+    d->qpos[3] = gy;
     add_uniform(d->qvel, m->nv, 0.005, rng);
     d->qvel[2] = d->qvel[3] = 0;
   }
