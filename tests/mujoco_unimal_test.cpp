@@ -79,9 +79,10 @@ TEST(Unimal, MorphologyIsPaddedToTwelveLimbs) {
   EXPECT_FALSE(mo.act_mask(1, 0));
   EXPECT_TRUE(mo.act_mask(1, 1));
   EXPECT_EQ(mo.flat_action[1], (std::pair<Index, Index>{2, 0}));
-  // The floor was added, and the constraint rows capped.
-  EXPECT_GE(mj_name2id(env.model(), mjOBJ_GEOM, "floor"), 0);
-  EXPECT_EQ(env.model()->njmax, 500);
+  // MetaMorph's floor was added, and its constraint sizes set.
+  EXPECT_GE(mj_name2id(env.model(), mjOBJ_GEOM, "floor/0"), 0);
+  EXPECT_EQ(env.model()->njmax, 1000);
+  EXPECT_EQ(env.model()->nconmax, 200);
 }
 
 TEST(Unimal, FiftyTwoFeaturesPerLimb) {
@@ -99,9 +100,15 @@ TEST(Unimal, FiftyTwoFeaturesPerLimb) {
   obs.resize(env.morphology());
   env.task().observe(m, d, obs);
   const auto& g = obs.joints;
-  for (int i = 0; i < 3; ++i) EXPECT_EQ(g(0, i), 0.0);  // torso relative to itself
-  const int limb0 = 2;                                  // body id of limb/0
-  for (int i = 0; i < 3; ++i) EXPECT_EQ(g(1, i), d->xpos[3 * limb0 + i] - d->xpos[3 + i]);
+  // body_xpos: x relative to the torso's x; y and z as they are (agent.py).
+  EXPECT_EQ(g(0, 0), 0.0);
+  EXPECT_EQ(g(0, 1), d->xpos[3 + 1]);
+  EXPECT_EQ(g(0, 2), d->xpos[3 + 2]);
+  EXPECT_GT(g(0, 2), 1.0);  // the torso stands on the floor box's top face at z = 1
+  const int limb0 = 2;      // body id of limb/0
+  EXPECT_EQ(g(1, 0), d->xpos[3 * limb0] - d->xpos[3]);
+  EXPECT_EQ(g(1, 1), d->xpos[3 * limb0 + 1]);
+  EXPECT_EQ(g(1, 2), d->xpos[3 * limb0 + 2]);
   for (int i = 0; i < 4; ++i) EXPECT_EQ(g(1, 9 + i), d->xquat[4 * limb0 + i]);
   for (int i = 0; i < 3; ++i) EXPECT_EQ(g(1, 13 + i), m->body_pos[3 * limb0 + i]);
   EXPECT_DOUBLE_EQ(g(1, 13), 0.1);
@@ -120,12 +127,14 @@ TEST(Unimal, FiftyTwoFeaturesPerLimb) {
   // limb/1's limbx slot: qpos at the top scales to 1; gear 150.
   EXPECT_DOUBLE_EQ(g(2, 30), 1.0);
   EXPECT_DOUBLE_EQ(g(2, 40), 150.0);
-  // Linear velocity of limb/0 from MuJoCo's own object velocity (world frame).
+  // Velocities of limb/0's frame origin (world frame), computed another way: after mj_forward,
+  // MuJoCo's object velocity of the regular body frame (mjOBJ_XBODY, not the inertial frame)
+  // from cvel equals mujoco-py's Jacobian times qvel (body_xvelp, body_xvelr) that the task uses.
   double vel[6];
-  mj_objectVelocity(m, d, mjOBJ_BODY, limb0, vel, 0);
+  mj_objectVelocity(m, d, mjOBJ_XBODY, limb0, vel, 0);
   for (int i = 0; i < 3; ++i) {
-    EXPECT_EQ(g(1, 3 + i), vel[3 + i]);
-    EXPECT_EQ(g(1, 6 + i), vel[i]);
+    EXPECT_NEAR(g(1, 3 + i), vel[3 + i], 1e-12);
+    EXPECT_NEAR(g(1, 6 + i), vel[i], 1e-12);
   }
   EXPECT_NE(vel[5], 0.0);  // the joint velocity makes it move
   // Padding rows are zero; flat = present cells in order.
@@ -139,20 +148,24 @@ TEST(Unimal, RewardIsTorsoVelocityAndFallEndsTheEpisode) {
   MujocoEnv env = make_unimal_env(write_temp("small.xml", kSmallUnimal));
   env.reset(0);
   auto& task = static_cast<UnimalTask&>(env.task());
-  const double start = task.start_height();
-  EXPECT_NEAR(start, 0.5, 1e-12);
+  // MetaMorph's threshold: half of (0.5 in the file - FLOOR_OFFSET 0.2), above the ground (z = 1).
+  EXPECT_NEAR(task.fall_threshold(), 0.15, 1e-15);
   env.data()->qvel[0] = 2.0;  // torso moving along +x
   const double x0 = env.data()->xpos[3];
   const auto& s = env.step(std::vector<double>{0.1, 0.2, 0.3});
   EXPECT_DOUBLE_EQ(s.reward, (env.data()->xpos[3] - x0) / 0.02);
   EXPECT_GT(s.reward, 0.5);
-  // Hand-set heights: just above and below half the start height.
-  env.data()->qpos[2] = 0.26;
-  mj_kinematics(env.model(), env.data());
-  EXPECT_FALSE(env.task().terminated(env.model(), env.data()));
-  env.data()->qpos[2] = 0.24;
-  mj_kinematics(env.model(), env.data());
-  EXPECT_TRUE(env.task().terminated(env.model(), env.data()));
+  // Hand-set heights around the threshold: the height is rounded to 3 decimals, then <= ends.
+  const auto fallen_at = [&](double z) {
+    env.data()->qpos[2] = z;
+    mj_kinematics(env.model(), env.data());
+    return env.task().terminated(env.model(), env.data());
+  };
+  EXPECT_FALSE(fallen_at(1.152));
+  EXPECT_FALSE(fallen_at(1.1506));  // rounds to 0.151
+  EXPECT_TRUE(fallen_at(1.1504));   // rounds to 0.150
+  EXPECT_TRUE(fallen_at(1.15));
+  EXPECT_TRUE(fallen_at(1.1));
   // With zero actions the one-legged test body tips over: terminated (not truncated) within 1000.
   env.reset(1);
   bool ended = false;
@@ -205,6 +218,135 @@ TEST(Unimal, BadFilesAreNamed) {
     ADD_FAILURE();
   } catch (const odm::ValueError& e) {
     EXPECT_NE(std::string(e.what()).find("/no/such/unimal.xml"), std::string::npos);
+  }
+}
+
+// MetaMorph's rewrites of a Unimal file (agent.py modify_xml_attributes, merge_agent_with_base,
+// floor.py, camera.py, config.py), each read back from the compiled model of a real body.
+TEST(Unimal, SimulatedAsMetaMorphRewritesIt) {
+  const fs::path file = kUnimalDir / "xml" / "floor-1409-0-12-01-12-30-07.xml";
+  if (!fs::is_regular_file(file)) GTEST_SKIP() << "no " << file;
+  MujocoEnv env = make_unimal_env(file);
+  const mjModel* m = env.model();
+  // The file says filterparent="disable", njmax 2000, nconmax 500; MetaMorph: enable, 1000, 200.
+  EXPECT_EQ(m->opt.disableflags & mjDSBL_FILTERPARENT, 0);
+  EXPECT_EQ(m->njmax, 1000);
+  EXPECT_EQ(m->nconmax, 200);
+  EXPECT_DOUBLE_EQ(m->opt.timestep, 0.005);
+  // The floor: box "floor/0", half-size 25 x 20 x 1 at the origin, the default class's friction.
+  const int floor = mj_name2id(m, mjOBJ_GEOM, "floor/0");
+  ASSERT_EQ(floor, 0);
+  EXPECT_EQ(m->geom_type[floor], mjGEOM_BOX);
+  EXPECT_EQ(m->geom_bodyid[floor], 0);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(m->geom_size[3 * floor + i], metamorph::kFloorHalfSize[i]) << i;
+    EXPECT_EQ(m->geom_pos[3 * floor + i], 0.0) << i;
+  }
+  const double friction[3] = {0.7, 0.1, 0.1};
+  for (int g = 0; g < m->ngeom; ++g) {  // floor and every limb: condim 3, friction 0.7 0.1 0.1
+    EXPECT_EQ(m->geom_condim[g], 3) << g;
+    for (int i = 0; i < 3; ++i) EXPECT_EQ(m->geom_friction[3 * g + i], friction[i]) << g;
+  }
+  // No contact excludes (the file's limb/13:limb/14 is not carried over by MetaMorph's merge).
+  EXPECT_EQ(m->nexclude, 0);
+  // The torso lifted by the terrain height: 0.75 in the file, 1.75 here.
+  const int torso = mj_name2id(m, mjOBJ_BODY, "torso/0");
+  ASSERT_EQ(torso, 1);
+  EXPECT_DOUBLE_EQ(m->body_pos[3 * torso + 2], 1.75);
+  // Fall rule: half of (0.75 - 0.2).
+  EXPECT_DOUBLE_EQ(static_cast<const UnimalTask&>(env.task()).fall_threshold(), 0.275);
+  // Cameras: the fixed two in the world, then the file's "side" and MetaMorph's nine on the torso.
+  const std::vector<std::string> cameras = {
+      "patrol_view", "tune_camera", "side",     "incline_view", "mani_view",  "obstacle_view",
+      "ft_view",     "vt_view",     "left_view", "top_down",    "front_view", "rear_view"};
+  ASSERT_EQ(m->ncam, int(cameras.size()));
+  for (int c = 0; c < m->ncam; ++c) {
+    EXPECT_EQ(mj_id2name(m, mjOBJ_CAMERA, c), cameras[std::size_t(c)]) << c;
+    EXPECT_EQ(m->cam_bodyid[c], c < 2 ? 0 : torso) << c;
+    EXPECT_EQ(m->cam_mode[c], c < 2 ? mjCAMLIGHT_FIXED : mjCAMLIGHT_TRACKCOM) << c;
+  }
+  EXPECT_NEAR(m->cam_fovy[0], 50, 1e-12);
+  // Sensors: the file's, in its order (imu_vel reads 0:9, TerminateOnRotation 9:12, touch 12:).
+  const int types[] = {mjSENS_ACCELEROMETER, mjSENS_GYRO, mjSENS_VELOCIMETER, mjSENS_SUBTREEANGMOM};
+  ASSERT_EQ(m->nsensor, 4 + 9);  // and one touch sensor per body (torso + 8 limbs)
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(m->sensor_type[i], types[i]) << i;
+  for (int i = 4; i < m->nsensor; ++i) EXPECT_EQ(m->sensor_type[i], mjSENS_TOUCH) << i;
+  EXPECT_EQ(m->nsensordata, 12 + 9);
+  // Actuator k drives the k-th hinge in body order, so MetaMorph's gear rows (actuator order) and
+  // joint rows (joint order) pair up as our per-joint gear does.
+  for (int a = 0; a < m->nu; ++a) EXPECT_EQ(m->actuator_trnid[2 * a], a + 1) << a;
+}
+
+TEST(Unimal, RewritesWhatTheFileLacks) {
+  // The small body has no <flag>, no default geom, no <contact> and no cameras: all are added.
+  MujocoEnv env = make_unimal_env(write_temp("small.xml", kSmallUnimal));
+  const mjModel* m = env.model();
+  EXPECT_EQ(m->opt.disableflags & mjDSBL_FILTERPARENT, 0);
+  EXPECT_EQ(m->nconmax, 200);
+  EXPECT_EQ(m->ncam, 11);
+  EXPECT_EQ(m->geom_condim[0], 3);
+  EXPECT_EQ(m->geom_friction[0], 0.7);
+  EXPECT_DOUBLE_EQ(m->body_pos[5], 1.5);
+}
+
+TEST(Unimal, HostileNumbersAreNamedNotCrashed) {
+  auto error_of = [](const std::string& xml) -> std::string {
+    try {
+      load_unimal_model_from_string(xml, "hostile.xml");
+    } catch (const odm::ValueError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  auto with_njmax = [](const std::string& value) {
+    std::string x = kSmallUnimal;
+    const std::string needle = "njmax=\"2000\"";
+    x.replace(x.find(needle), needle.size(), "njmax=\"" + value + "\"");
+    return x;
+  };
+  // 30,000 digits once sent a regex off the stack (SIGSEGV); 23 digits gave a bare "stol".
+  std::string e = error_of(with_njmax(std::string(30000, '7')));
+  EXPECT_NE(e.find("<size> njmax"), std::string::npos) << e;
+  EXPECT_NE(e.find("30000 characters"), std::string::npos) << e;
+  EXPECT_NE(e.find("[-1, 2147483647]"), std::string::npos) << e;
+  e = error_of(with_njmax("12345678901234567890123"));
+  EXPECT_NE(e.find("njmax = \"12345678901234567890123\" is out of range"), std::string::npos) << e;
+  e = error_of(with_njmax("12x"));
+  EXPECT_NE(e.find("njmax = \"12x\" is not a whole number"), std::string::npos) << e;
+  // The torso position is parsed strictly too.
+  std::string pos = kSmallUnimal;
+  pos.replace(pos.find("pos=\"0 0 0.5\""), 13, "pos=\"0 0 nan\"");
+  e = error_of(pos);
+  EXPECT_NE(e.find("torso/0 pos = \"0 0 nan\" is not 3 finite numbers"), std::string::npos) << e;
+  // Deep nesting is scanned with a stack, not recursion.
+  std::string deep = "<mujoco><worldbody>";
+  for (int i = 0; i < 100000; ++i) deep += "<body>";
+  e = error_of(deep);
+  EXPECT_NE(e.find("never closed"), std::string::npos) << e;
+}
+
+TEST(Unimal, TimestepOutOfRangeIsRefused) {
+  for (const char* ts : {"-0.005", "0", "5", "1e300"}) {
+    std::string x = kSmallUnimal;
+    const std::string needle = "timestep=\".005\"";
+    x.replace(x.find(needle), needle.size(), std::string("timestep=\"") + ts + "\"");
+    try {
+      load_unimal_model_from_string(x, "ts.xml");
+      ADD_FAILURE() << ts << " accepted";
+    } catch (const odm::ValueError& e) {
+      const std::string w = e.what();
+      EXPECT_NE(w.find("option timestep = "), std::string::npos) << w;
+      EXPECT_NE(w.find("must be in (0, 0.1]"), std::string::npos) << w;
+      EXPECT_NE(w.find("ts.xml"), std::string::npos) << w;
+    }
+  }
+  // The gym loader checks it too.
+  try {
+    load_model_from_string(R"(<mujoco><option timestep="-1"/><worldbody/></mujoco>)", "neg.xml");
+    ADD_FAILURE();
+  } catch (const odm::ValueError& e) {
+    EXPECT_NE(std::string(e.what()).find("timestep = -1 s is out of range"), std::string::npos)
+        << e.what();
   }
 }
 

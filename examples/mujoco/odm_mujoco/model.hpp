@@ -8,6 +8,7 @@
 
 #include <mujoco/mujoco.h>
 
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -38,9 +39,36 @@ inline void check_loaded(const mjModel* m, const std::string& what, const char* 
     throw ValueError("odm::mujoco: cannot load MJCF " + what + ": " + msg);
   }
 }
+
+// Limits on what a compiled model may ask for. A negative or huge timestep compiles, but every
+// episode then lasts one step; a huge njmax or nstack compiles too, then mj_makeData asks for
+// gigabytes. Both are refused here, naming the value and the allowed range.
+constexpr double kMaxTimestep = 0.1;                  // s; the bodies here use 0.002-0.01
+constexpr double kMaxDataBytes = 1024.0 * 1024 * 1024;  // one mjData's stack (nstack doubles)
+inline std::string number(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+inline ModelPtr checked(mjModel* raw, const std::string& what) {
+  ModelPtr m = own(raw);
+  const double dt = m->opt.timestep;
+  if (!(dt > 0 && dt <= kMaxTimestep))
+    throw ValueError("odm::mujoco: MJCF " + what + ": option timestep = " + number(dt) +
+                     " s is out of range: must be in (0, " + number(kMaxTimestep) + "]");
+  const double bytes = double(m->nstack) * sizeof(mjtNum);
+  if (m->njmax < 0 || m->nconmax < 0 || m->nstack < 0 || bytes > kMaxDataBytes)
+    throw ValueError("odm::mujoco: MJCF " + what + ": size njmax = " + std::to_string(m->njmax) +
+                     ", nconmax = " + std::to_string(m->nconmax) + " give a stack of " +
+                     std::to_string(m->nstack) + " values (" + number(bytes / 1048576) +
+                     " MB) per simulation: must be at most " + number(kMaxDataBytes / 1048576) +
+                     " MB");
+  return m;
+}
 }  // namespace detail
 
-// Loads an MJCF file. Throws ValueError naming the file when it is missing or does not compile.
+// Loads an MJCF file. Throws ValueError naming the file when it is missing, does not compile, or
+// asks for a timestep or sizes out of range (detail::checked).
 inline ModelPtr load_model(const std::filesystem::path& file) {
   install_handlers();
   if (!std::filesystem::is_regular_file(file))
@@ -48,7 +76,7 @@ inline ModelPtr load_model(const std::filesystem::path& file) {
   char error[1024] = "";
   mjModel* m = mj_loadXML(file.string().c_str(), nullptr, error, sizeof error);
   detail::check_loaded(m, "'" + file.string() + "'", error);
-  return detail::own(m);
+  return detail::checked(m, "'" + file.string() + "'");
 }
 
 // Loads MJCF text held in memory (through MuJoCo's virtual file system); `name` is used in
@@ -67,7 +95,7 @@ inline ModelPtr load_model_from_string(const std::string& xml, const std::string
   mjModel* m = mj_loadXML(file.c_str(), vfs.get(), error, sizeof error);
   mj_deleteVFS(vfs.get());
   detail::check_loaded(m, "'" + name + "'", error);
-  return detail::own(m);
+  return detail::checked(m, "'" + name + "'");
 }
 
 inline std::string read_text_file(const std::filesystem::path& file) {

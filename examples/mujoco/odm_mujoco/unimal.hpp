@@ -1,23 +1,34 @@
-// Unimal bodies (MetaMorph's Unimal-100 MJCF) on flat-terrain locomotion.
+// Unimal bodies (MetaMorph's Unimal-100 MJCF) on flat-terrain locomotion, simulated as MetaMorph
+// simulates them (agrimgupta92/metamorph: envs/modules/agent.py, floor.py, tasks/unimal.py,
+// wrappers/hfield.py, config.py; docs/design/0039-unimal-as-metamorph.md).
 //
-// The file holds only the body, so a floor is added to <worldbody> before loading. Every body
-// (torso/0 and each limb/N) is one token with MetaMorph's 52 features: a 30-value limb part and
-// two 11-value joint slots, slot 0 for limbx/N and slot 1 for limby/N (the joint names decide the
-// slot). Bodies are padded to 12 tokens (24 action slots) with masks; the flat observation and
-// action hold the present cells only, in token order (docs/design/0018-unimal.md).
-// Reward: torso x velocity; terminated when the torso falls below half its start height;
-// 1000 steps of 4 x the file's timestep (0.005 s).
+// MetaMorph does not load a Unimal file as it is: it keeps the body, motors and sensors and
+// rewrites the rest, and so do we, on the text (mjcf_text.hpp): njmax 1000 and nconmax 200;
+// filterparent enabled (a limb never collides with its parent); the default geom class condim 3
+// and friction 0.7 0.1 0.1; the file's <contact> excludes dropped (its merge does not carry
+// them); a floor box "floor/0" of half-size 25 x 20 x 1 at the origin, taking the default class,
+// whose top face (z = 1) is the ground; the torso lifted by that terrain height; its 9 tracking
+// cameras and 2 fixed ones. Every body (torso/0 and each limb/N) is one token with MetaMorph's 52
+// features in its order (config.py PROPRIOCEPTIVE_OBS_TYPES): a 30-value limb part and two 11-value
+// joint slots, slot 0 for limbx/N and slot 1 for limby/N. Bodies are padded to 12 tokens (24
+// action slots) with masks; the flat observation and action hold the present cells only, in
+// token order (docs/design/0018-unimal.md).
+// Reward: torso x velocity. Reset: every qpos and qvel += U(-0.005, 0.005). Terminated when the
+// torso's height above the ground, rounded to 3 decimals, is at most half of (its height in the
+// file minus the floor offset 0.2). 1000 steps of 4 x the file's timestep (0.005 s).
 #pragma once
 
 #include <mujoco/mujoco.h>
 
+#include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <functional>
-#include <regex>
+#include <limits>
 #include <string>
 #include <vector>
 
+#include "odm_mujoco/mjcf_text.hpp"
 #include "odm_mujoco/mujoco_env.hpp"
 
 namespace odm::mujoco {
@@ -27,36 +38,139 @@ constexpr Index kUnimalLimbFeatures = 30;
 constexpr Index kUnimalJointFeatures = 11;
 constexpr Index kUnimalFeatures = kUnimalLimbFeatures + 2 * kUnimalJointFeatures;  // 52
 
-// The MJCF text with a flat floor added as the first geom of <worldbody>.
-inline std::string with_flat_floor(std::string xml, const std::string& name) {
-  const std::size_t at = xml.find("<worldbody>");
-  if (at == std::string::npos)
-    throw ValueError("odm::mujoco: unimal '" + name + "' has no <worldbody> element");
-  xml.insert(at + 11,
-             "\n    <geom name=\"floor\" type=\"plane\" pos=\"0 0 0\" size=\"50 50 1\" "
-             "condim=\"3\" friction=\"1 0.1 0.1\" rgba=\"0.8 0.9 0.8 1\"/>");
-  return xml;
+// MetaMorph's settings (metamorph/config.py) for the flat-terrain ("Floor") locomotion task.
+namespace metamorph {
+constexpr int kNjmax = 1000;                 // XML.NJMAX
+constexpr int kNconmax = 200;                // XML.NCONMAX
+constexpr int kGeomCondim = 3;               // XML.GEOM_CONDIM
+constexpr const char* kGeomFriction = "0.7 0.1 0.1";  // XML.GEOM_FRICTION
+constexpr double kFloorHalfSize[3] = {25, 20, 1};     // TERRAIN.SIZE
+constexpr double kTerrainHeight = 1.0;       // TERRAIN.SIZE[2]: the floor's top face
+constexpr double kFloorOffset = 0.2;         // TERRAIN.FLOOR_OFFSET
+constexpr double kStandHeightRatio = 0.5;    // ENV.STAND_HEIGHT_RATIO
+constexpr double kResetNoise = 5e-3;         // ENV.RESET_NOISE_SCALE
+// utils/camera.py, in the order agent.py adds them: to the torso, then to the world.
+constexpr const char* kTorsoCameras =
+    "<camera name=\"incline_view\" pos=\"-1 -10 2\" xyaxes=\"1 -0.25 0 0 0.75 2\" mode=\"trackcom\"/>"
+    "<camera name=\"mani_view\" pos=\"-7.65528549 -0.24869655 4.65546087\" "
+    "quat=\"0.5949708 0.3811095 -0.38163278 -0.59592086\" mode=\"trackcom\"/>"
+    "<camera name=\"obstacle_view\" pos=\"-9 -1.09046514 7.51348819\" "
+    "quat=\"0.5953303 0.3934467 -0.37115008 -0.5941626\" mode=\"trackcom\"/>"
+    "<camera name=\"ft_view\" pos=\"-4 -6 2\" xyaxes=\"1 -1 0 0 1 2\" mode=\"trackcom\"/>"
+    "<camera name=\"vt_view\" pos=\"-1 -7 2\" xyaxes=\"1 -0.25 0 0 0.75 2\" mode=\"trackcom\"/>"
+    "<camera name=\"left_view\" pos=\"0 -6 6\" xyaxes=\"1 0 0 0 0.7 0.75\" mode=\"trackcom\"/>"
+    "<camera name=\"top_down\" pos=\"0 0 20\" xyaxes=\"1 0 0 0 1 0\" mode=\"trackcom\"/>"
+    "<camera name=\"front_view\" pos=\"-6 0 6\" xyaxes=\"0 -1 0 0.7 0 0.75\" mode=\"trackcom\"/>"
+    "<camera name=\"rear_view\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"trackcom\"/>";
+// The two fixed cameras, then the floor (floor.py; its material "grid" is visual only and left
+// out, so a file without that material loads too).
+constexpr const char* kWorldCamerasAndFloor =
+    "<camera name=\"patrol_view\" pos=\"0 -8 5\" xyaxes=\"1 0 0 0 1 2\" mode=\"fixed\" fovy=\"50\"/>"
+    "<camera name=\"tune_camera\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"fixed\"/>"
+    "<geom name=\"floor/0\" pos=\"0 0 0\" type=\"box\" size=\"25 20 1\"/>";
+}  // namespace metamorph
+
+// The Unimal file's text rewritten as MetaMorph rewrites it (see the top of this file). Values
+// the rewrite reads or replaces are parsed strictly: a bad one is named with its allowed range.
+inline std::string metamorph_unimal_xml(std::string x, const std::string& source) {
+  namespace m = mjcf;
+  const std::string where = source;
+  auto es = m::scan(x, where);
+  auto rescan = [&] { es = m::scan(x, where); };
+  auto fail = [&](const std::string& what) {
+    throw ValueError("odm::mujoco: unimal '" + where + "' " + what);
+  };
+  if (es[0].parent != -1 || es[0].name != "mujoco")
+    fail("has root element <" + es[0].name + ">, not <mujoco>");
+  for (std::size_t i = 1; i < es.size(); ++i)
+    if (es[i].parent == -1) fail("has a second root element <" + es[i].name + ">");
+  if (m::child(es, 0, "worldbody") < 0) fail("has no <worldbody> element");
+
+  for (int c; (c = m::child(es, 0, "contact")) >= 0; rescan())  // the merge drops excludes
+    x.erase(es[std::size_t(c)].open_begin, es[std::size_t(c)].close_end - es[std::size_t(c)].open_begin);
+
+  if (const int s = m::child(es, 0, "size"); s >= 0) {
+    for (const char* field : {"njmax", "nconmax", "nstack"})
+      if (auto v = m::get(x, es[std::size_t(s)], field, where))
+        m::whole_number(*v, std::string("<size> ") + field, -1, std::numeric_limits<int>::max(), where);
+    m::set(x, es[std::size_t(s)], "njmax", std::to_string(metamorph::kNjmax), where);
+    rescan();
+    m::set(x, es[std::size_t(s)], "nconmax", std::to_string(metamorph::kNconmax), where);
+  } else {
+    m::insert_first(x, es[0], "<size njmax=\"" + std::to_string(metamorph::kNjmax) + "\" nconmax=\"" +
+                                  std::to_string(metamorph::kNconmax) + "\"/>");
+  }
+  rescan();
+
+  const std::string flag = "<flag filterparent=\"enable\"/>";
+  if (const int o = m::child(es, 0, "option"); o < 0) {
+    m::insert_first(x, es[0], "<option>" + flag + "</option>");
+  } else if (const int f = m::child(es, o, "flag"); f < 0) {
+    m::insert_first(x, es[std::size_t(o)], flag);
+  } else {
+    m::set(x, es[std::size_t(f)], "filterparent", "enable", where);
+  }
+  rescan();
+
+  const std::string condim = std::to_string(metamorph::kGeomCondim);
+  const std::string geom = "<geom condim=\"" + condim + "\" friction=\"" + metamorph::kGeomFriction + "\"/>";
+  if (const int d = m::child(es, 0, "default"); d < 0) {
+    m::insert_first(x, es[0], "<default>" + geom + "</default>");
+  } else if (const int g = m::child(es, d, "geom"); g < 0) {
+    m::insert_first(x, es[std::size_t(d)], geom);
+  } else {
+    m::set(x, es[std::size_t(g)], "condim", condim, where);
+    rescan();
+    m::set(x, es[std::size_t(m::child(es, d, "geom"))], "friction", metamorph::kGeomFriction, where);
+  }
+  rescan();
+
+  const int w = m::child(es, 0, "worldbody");
+  int torso = -1;
+  for (std::size_t i = 0; i < es.size() && torso < 0; ++i)
+    if (es[i].parent == w && es[i].name == "body" && m::get(x, es[i], "name", where) == "torso/0")
+      torso = int(i);
+  if (torso < 0) fail("has no <body name=\"torso/0\"> in <worldbody>");
+  std::vector<double> pos = {0, 0, 0};
+  if (auto v = m::get(x, es[std::size_t(torso)], "pos", where))
+    pos = m::numbers(*v, 3, "torso/0 pos", where);
+  std::string lifted;
+  for (int i = 0; i < 3; ++i) {
+    char buf[32];
+    const double p = i == 2 ? pos[2] + metamorph::kTerrainHeight : pos[std::size_t(i)];
+    lifted += std::string(i ? " " : "") +
+              std::string(buf, std::to_chars(buf, buf + sizeof buf, p).ptr);
+  }
+  m::set(x, es[std::size_t(torso)], "pos", lifted, where);
+  rescan();
+  // The torso's cameras go after its first camera (or first, if it has none).
+  const int cam = m::child(es, torso, "camera");
+  if (cam >= 0) {
+    x.insert(es[std::size_t(cam)].close_end, metamorph::kTorsoCameras);
+  } else {
+    m::insert_first(x, es[std::size_t(torso)], metamorph::kTorsoCameras);
+  }
+  rescan();
+  // World cameras and the floor after the world's first element (its light), as agent.py and
+  // floor.py insert them at index 1 of MetaMorph's template.
+  const int first = m::first_child(es, w);
+  if (first >= 0 && es[std::size_t(first)].name != "body") {
+    x.insert(es[std::size_t(first)].close_end, metamorph::kWorldCamerasAndFloor);
+  } else {
+    m::insert_first(x, es[std::size_t(w)], metamorph::kWorldCamerasAndFloor);
+  }
+  return x;
 }
 
-// Unimal files ask for njmax="2000", for which MuJoCo 2.2.2 sizes each mjData at over 160 MB
-// (a 20M-double stack) and takes 0.3 s to make it. On flat terrain the 100 bodies use at most 75
-// constraint rows (100k random steps), so we lower njmax to `cap`; should a run ever need more,
-// MuJoCo's constraint-full warning ends that episode flagged `diverged` (mujoco_env.hpp).
-inline std::string cap_constraint_rows(std::string xml, int cap = 500) {
-  static const std::regex njmax("njmax\\s*=\\s*\"([0-9]+)\"");
-  std::smatch m;
-  if (std::regex_search(xml, m, njmax) && std::stol(m[1]) > cap)
-    xml.replace(std::size_t(m.position(0)), std::size_t(m.length(0)),
-                "njmax=\"" + std::to_string(cap) + "\"");
-  return xml;
+inline ModelPtr load_unimal_model_from_string(const std::string& xml, const std::string& name) {
+  return load_model_from_string(metamorph_unimal_xml(xml, name), name);
 }
 
 inline ModelPtr load_unimal_model(const std::filesystem::path& file) {
   install_handlers();
   if (!std::filesystem::is_regular_file(file))
     throw ValueError("odm::mujoco: cannot load unimal '" + file.string() + "': no such file");
-  return load_model_from_string(
-      cap_constraint_rows(with_flat_floor(read_text_file(file), file.string())), file.string());
+  return load_unimal_model_from_string(read_text_file(file), file.string());
 }
 
 class UnimalTask : public Task {
@@ -141,29 +255,39 @@ class UnimalTask : public Task {
     }
     mo.validate();
     entries_ = mo.flat_obs;
+    jacp_.assign(std::size_t(3 * m->nv), 0.0);
+    jacr_.assign(std::size_t(3 * m->nv), 0.0);
+    // agent.py: half of (the torso's height in the file - FLOOR_OFFSET); the loader lifted the
+    // torso by the terrain height, which comes off again here.
+    const double file_height = m->body_pos[3 * torso_ + 2] - metamorph::kTerrainHeight;
+    fall_threshold_ = metamorph::kStandHeightRatio * (file_height - metamorph::kFloorOffset);
     return mo;
   }
 
   void reset(const mjModel* m, mjData* d, Rng& rng) override {
-    // Our choice (MetaMorph's is not in the facts): hinge angles and all velocities += U(-0.1,
-    // 0.1).
-    std::uniform_real_distribution<double> u(-0.1, 0.1);
-    for (int j = 0; j < m->njnt; ++j)
-      if (m->jnt_type[j] == mjJNT_HINGE) d->qpos[m->jnt_qposadr[j]] += u(rng);
-    add_uniform(d->qvel, m->nv, 0.1, rng);
-    mj_kinematics(m, d);
-    start_height_ = d->xpos[3 * torso_ + 2];
+    // As MetaMorph's reset_model: every qpos (the free joint's 7 included) and every qvel.
+    add_uniform(d->qpos, m->nq, metamorph::kResetNoise, rng);
+    add_uniform(d->qvel, m->nv, metamorph::kResetNoise, rng);
   }
 
   void observe(const mjModel* m, const mjData* d, env::Observation& obs) const override {
-    const double* torso = d->xpos + 3 * torso_;
+    const double torso_x = d->xpos[3 * torso_];
     for (Index k = 0; k < limbs_; ++k) {
       const int b = int(k) + 1;
       double* f = obs.joints.row(k).data();
-      for (int i = 0; i < 3; ++i) f[i] = d->xpos[3 * b + i] - torso[i];
-      double vel[6];  // angular then linear, world frame
-      mj_objectVelocity(m, d, mjOBJ_BODY, b, vel, 0);
-      for (int i = 0; i < 3; ++i) f[3 + i] = vel[3 + i], f[6 + i] = vel[i];
+      // body_xpos with only x made relative to the torso (agent.py get_limb_obs).
+      f[0] = d->xpos[3 * b] - torso_x;
+      f[1] = d->xpos[3 * b + 1];
+      f[2] = d->xpos[3 * b + 2];
+      // body_xvelp, body_xvelr as mujoco-py computes them: the body-origin Jacobians times qvel.
+      mj_jacBody(m, d, jacp_.data(), jacr_.data(), b);
+      for (int i = 0; i < 3; ++i) {
+        double vp = 0, vr = 0;
+        for (int v = 0; v < m->nv; ++v)
+          vp += jacp_[std::size_t(i * m->nv + v)] * d->qvel[v],
+              vr += jacr_[std::size_t(i * m->nv + v)] * d->qvel[v];
+        f[3 + i] = vp, f[6 + i] = vr;
+      }
       for (int i = 0; i < 4; ++i) f[9 + i] = d->xquat[4 * b + i];
       for (int i = 0; i < 3; ++i)
         f[13 + i] = m->body_pos[3 * b + i], f[16 + i] = m->body_ipos[3 * b + i];
@@ -201,12 +325,15 @@ class UnimalTask : public Task {
   double reward(const mjModel* m, const mjData* d, std::span<const double>) override {
     return (d->xpos[3 * torso_] - x_before_) / (m->opt.timestep * frame_skip_);
   }
+  // TerminateOnFalling: the torso's height above the ground, rounded to 3 decimals as
+  // UnimalHeightObs rounds it, at most the fall threshold.
   bool terminated(const mjModel*, const mjData* d) const override {
-    return d->xpos[3 * torso_ + 2] < 0.5 * start_height_;
+    return torso_height(d) <= fall_threshold_;
   }
-  void save_state(io::StateWriter& w) const override { w.f64("unimal.start_height", start_height_); }
-  void load_state(io::StateReader& r) override { start_height_ = r.f64("unimal.start_height"); }
-  double start_height() const { return start_height_; }
+  double torso_height(const mjData* d) const {
+    return std::nearbyint((d->xpos[3 * torso_ + 2] - metamorph::kTerrainHeight) * 1000) / 1000;
+  }
+  double fall_threshold() const { return fall_threshold_; }
   Index limbs() const { return limbs_; }
 
  private:
@@ -218,8 +345,9 @@ class UnimalTask : public Task {
   std::vector<int> joint_slot_;        // per (limb, slot): mjModel joint id or -1
   std::vector<double> gear_of_joint_;  // per mjModel joint
   std::vector<env::FlatObsEntry> entries_;
-  double start_height_ = 0;
+  double fall_threshold_ = 0;
   double x_before_ = 0;
+  mutable std::vector<double> jacp_, jacr_;  // 3 x nv each, sized once in morphology()
 };
 
 inline MujocoEnv make_unimal_env(const std::filesystem::path& file) {
