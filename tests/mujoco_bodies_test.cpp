@@ -3,6 +3,7 @@
 // rewards and terminations on hand-set states, computed here from the formulas.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -322,15 +323,53 @@ TEST(MujocoTasks, ReacherRewardUsesThePreStepDistance) {
   EXPECT_TRUE(env.step(a).truncated);
 }
 
-TEST(MujocoTasks, ReacherGoalIsInsideTheDisc) {
+// Kolmogorov-Smirnov distance between the empirical distribution of `u` and U(0, 1).
+double ks_distance_from_uniform(std::vector<double> u) {
+  std::sort(u.begin(), u.end());
+  const double n = double(u.size());
+  double d = 0;
+  for (std::size_t i = 0; i < u.size(); ++i)
+    d = std::max({d, double(i + 1) / n - u[i], u[i] - double(i) / n});
+  return d;
+}
+
+// Gymnasium's Reacher-v4 reset: the goal uniform in the disk of radius 0.2 around the base
+// (rejection from the square), set as the target's position. Over 10,000 resets: every target
+// within 0.2 of the base, the radius's CDF r^2 / 0.2^2 and the angle uniform (KS at the 0.1%
+// level: 1.95 / sqrt(n) = 0.0195), and the mean at the base.
+TEST(MujocoTasks, ReacherTargetIsUniformInTheDisk) {
   MujocoEnv env = make_gym_env("reacher");
-  for (std::uint64_t seed = 0; seed < 50; ++seed) {
-    env.reset(seed);
-    const double gx = env.data()->qpos[2], gy = env.data()->qpos[3];
-    EXPECT_LT(std::hypot(gx, gy), 0.2);
-    EXPECT_EQ(env.data()->qvel[2], 0.0);
-    EXPECT_EQ(env.data()->qvel[3], 0.0);
+  const mjModel* m = env.model();
+  const int target = mj_name2id(m, mjOBJ_BODY, "target"), base = mj_name2id(m, mjOBJ_BODY, "body0");
+  constexpr int n = 10000;
+  std::vector<double> radius_cdf, angle_cdf, radius_if_uniform_in_r;
+  double mx = 0, my = 0, furthest = 0;
+  for (int seed = 0; seed < n; ++seed) {
+    env.reset(std::uint64_t(seed));
+    const double* t = env.data()->xpos + 3 * target;
+    const double* o = env.data()->xpos + 3 * base;
+    const double x = t[0] - o[0], y = t[1] - o[1], r = std::hypot(x, y);
+    furthest = std::max(furthest, r);
+    ASSERT_LT(r, 0.2) << "seed " << seed;
+    // The target slides' qpos is the target's position (Gymnasium's convention).
+    ASSERT_NEAR(env.data()->qpos[2], x, 1e-15) << seed;
+    ASSERT_NEAR(env.data()->qpos[3], y, 1e-15) << seed;
+    ASSERT_EQ(env.data()->qvel[2], 0.0);
+    ASSERT_EQ(env.data()->qvel[3], 0.0);
+    radius_cdf.push_back(r * r / 0.04);
+    radius_if_uniform_in_r.push_back(r / 0.2);
+    angle_cdf.push_back((std::atan2(y, x) + M_PI) / (2 * M_PI));
+    mx += x / n, my += y / n;
   }
+  const double bound = 1.95 / std::sqrt(double(n));
+  EXPECT_LT(ks_distance_from_uniform(radius_cdf), bound);
+  EXPECT_LT(ks_distance_from_uniform(angle_cdf), bound);
+  // The test has power: a radius uniform in [0, 0.2] (not in area) is far outside the bound.
+  EXPECT_GT(ks_distance_from_uniform(radius_if_uniform_in_r), 10 * bound);
+  // The mean is the base: each coordinate's std is 0.2 / 2, so 4 sigma of the mean is 0.004.
+  EXPECT_LT(std::abs(mx), 0.004);
+  EXPECT_LT(std::abs(my), 0.004);
+  EXPECT_GT(furthest, 0.199);  // and the disk is filled to its edge
 }
 
 TEST(MujocoTasks, AntRewardAndTermination) {
