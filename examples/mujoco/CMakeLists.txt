@@ -27,3 +27,6 @@ set(ODM_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
 
 add_executable(env_info env_info.cpp)
 target_link_libraries(env_info PRIVATE odm_mujoco odm_warnings)
+
+add_executable(unimal_episode_lengths unimal_episode_lengths.cpp)
+target_link_libraries(unimal_episode_lengths PRIVATE odm_mujoco odm_warnings)
