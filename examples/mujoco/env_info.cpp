@@ -1,7 +1,7 @@
 // env_info: loads a body, prints its per-joint morphology, and steps it with random actions.
 //
 //   env_info --body hopper                   a Gymnasium v4 body/task by name
-//   env_info --unimal path/to/unimal.xml     a Unimal MJCF (a floor is added)
+//   env_info --unimal path/to/unimal.xml     a Unimal MJCF, rewritten as MetaMorph does
 #include <chrono>
 #include <cstdio>
 #include <random>
