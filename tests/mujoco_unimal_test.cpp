@@ -112,16 +112,26 @@ TEST(Unimal, FiftyTwoFeaturesPerLimb) {
   for (int i = 0; i < 4; ++i) EXPECT_EQ(g(1, 9 + i), d->xquat[4 * limb0 + i]);
   for (int i = 0; i < 3; ++i) EXPECT_EQ(g(1, 13 + i), m->body_pos[3 * limb0 + i]);
   EXPECT_DOUBLE_EQ(g(1, 13), 0.1);
+  // The rest of MetaMorph's limb order: body_ipos 16-18, body_iquat 19-22, geom_quat 23-26.
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(g(1, 16 + i), m->body_ipos[3 * limb0 + i]) << i;
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(g(1, 19 + i), m->body_iquat[4 * limb0 + i]) << i;
+  const int geom0 = m->body_geomadr[limb0];
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(g(1, 23 + i), m->geom_quat[4 * geom0 + i]) << i;
+  EXPECT_DOUBLE_EQ(g(1, 16), 0.125);  // the capsule's centre along x
   EXPECT_EQ(g(1, 27), m->body_mass[limb0]);
   EXPECT_DOUBLE_EQ(g(1, 28), 0.05);   // capsule radius
   EXPECT_DOUBLE_EQ(g(1, 29), 0.125);  // capsule half-length
   // limb/0's limby slot (features 41..51).
   EXPECT_DOUBLE_EQ(g(1, 41), 0.0);  // qpos at the range's low end scales to 0
   EXPECT_DOUBLE_EQ(g(1, 42), 0.7);
-  EXPECT_DOUBLE_EQ(g(1, 43), -0.05);  // joint pos
+  EXPECT_DOUBLE_EQ(g(1, 43), -0.05);  // joint pos 43-45
+  EXPECT_EQ(g(1, 44), 0.0);
+  EXPECT_EQ(g(1, 45), 0.0);
   EXPECT_NEAR(g(1, 46), -30 * M_PI / 180, 1e-12);
   EXPECT_DOUBLE_EQ(g(1, 47), 0.0);
-  EXPECT_DOUBLE_EQ(g(1, 49), 1.0);                             // axis y
+  EXPECT_EQ(g(1, 48), 0.0);                                    // axis 48-50
+  EXPECT_DOUBLE_EQ(g(1, 49), 1.0);
+  EXPECT_EQ(g(1, 50), 0.0);
   EXPECT_DOUBLE_EQ(g(1, 51), 300.0);                           // gear
   for (int i = 30; i < 41; ++i) EXPECT_EQ(g(1, i), 0.0) << i;  // absent limbx slot
   // limb/1's limbx slot: qpos at the top scales to 1; gear 150.
