@@ -59,7 +59,9 @@ std::vector<BodyTable> gymnasium_v4() {
                0.002,
                mjINT_RK4,
                {kMjDefault, h9, h9, h9, {2, 0.005, 0.0001}},
-               {root_slide_x, root_slide_z, root_hinge_y,
+               {root_slide_x,
+                root_slide_z,
+                root_hinge_y,
                 {"thigh_joint", 1, 1, 0, -leg, 0},
                 {"leg_joint", 1, 1, 0, -leg, 0},
                 {"foot_joint", 1, 1, 0, -foot, foot}},
@@ -69,7 +71,9 @@ std::vector<BodyTable> gymnasium_v4() {
                0.002,
                mjINT_RK4,
                {w7, w9, w9, w9, w9, w9, w9, w19},  // the left foot's 1.9: Gymnasium's quirk
-               {root_slide_x, root_slide_z, root_hinge_y,
+               {root_slide_x,
+                root_slide_z,
+                root_hinge_y,
                 {"thigh_joint", 0.01, 0.1, 0, -leg, 0},
                 {"leg_joint", 0.01, 0.1, 0, -leg, 0},
                 {"foot_joint", 0.01, 0.1, 0, -foot, foot},
@@ -88,7 +92,9 @@ std::vector<BodyTable> gymnasium_v4() {
                0.01,
                mjINT_EULER,
                {c4, c4, c4, c4, c4, c4, c4, c4, c4},
-               {root_slide_x, root_slide_z, root_hinge_y,
+               {root_slide_x,
+                root_slide_z,
+                root_hinge_y,
                 {"bthigh", 0.1, 6, 240, -0.52, 1.05},
                 {"bshin", 0.1, 4.5, 180, -0.785, 0.785},
                 {"bfoot", 0.1, 3, 120, -0.4, 0.785},
@@ -105,29 +111,29 @@ std::vector<BodyTable> gymnasium_v4() {
                 1.4380753138075315, 1.2008368200836819, 0.88451882845188279}});
   {
     const double aux = 0.039157753728466721, ankle = 0.067592204532680278;
-    t.push_back({"ant",
-                 0.01,
-                 mjINT_RK4,
-                 std::vector<Friction>(14, a1),
-                 {{"root", 0, 0, 0},
-                  {"hip_1", 1, 1, 0, -30 * kDeg, 30 * kDeg},
-                  {"ankle_1", 1, 1, 0, 30 * kDeg, 70 * kDeg},
-                  {"hip_2", 1, 1, 0, -30 * kDeg, 30 * kDeg},
-                  {"ankle_2", 1, 1, 0, -70 * kDeg, -30 * kDeg},
-                  {"hip_3", 1, 1, 0, -30 * kDeg, 30 * kDeg},
-                  {"ankle_3", 1, 1, 0, -70 * kDeg, -30 * kDeg},
-                  {"hip_4", 1, 1, 0, -30 * kDeg, 30 * kDeg},
-                  {"ankle_4", 1, 1, 0, 30 * kDeg, 70 * kDeg}},
-                 {{"hip_4", 150, -1, 1},
-                  {"ankle_4", 150, -1, 1},
-                  {"hip_1", 150, -1, 1},
-                  {"ankle_1", 150, -1, 1},
-                  {"hip_2", 150, -1, 1},
-                  {"ankle_2", 150, -1, 1},
-                  {"hip_3", 150, -1, 1},
-                  {"ankle_3", 150, -1, 1}},
-                 {0.3272492347489368, aux, aux, ankle, aux, aux, ankle, aux, aux, ankle, aux, aux,
-                  ankle}});
+    t.push_back(
+        {"ant",
+         0.01,
+         mjINT_RK4,
+         std::vector<Friction>(14, a1),
+         {{"root", 0, 0, 0},
+          {"hip_1", 1, 1, 0, -30 * kDeg, 30 * kDeg},
+          {"ankle_1", 1, 1, 0, 30 * kDeg, 70 * kDeg},
+          {"hip_2", 1, 1, 0, -30 * kDeg, 30 * kDeg},
+          {"ankle_2", 1, 1, 0, -70 * kDeg, -30 * kDeg},
+          {"hip_3", 1, 1, 0, -30 * kDeg, 30 * kDeg},
+          {"ankle_3", 1, 1, 0, -70 * kDeg, -30 * kDeg},
+          {"hip_4", 1, 1, 0, -30 * kDeg, 30 * kDeg},
+          {"ankle_4", 1, 1, 0, 30 * kDeg, 70 * kDeg}},
+         {{"hip_4", 150, -1, 1},
+          {"ankle_4", 150, -1, 1},
+          {"hip_1", 150, -1, 1},
+          {"ankle_1", 150, -1, 1},
+          {"hip_2", 150, -1, 1},
+          {"ankle_2", 150, -1, 1},
+          {"hip_3", 150, -1, 1},
+          {"ankle_3", 150, -1, 1}},
+         {0.3272492347489368, aux, aux, ankle, aux, aux, ankle, aux, aux, ankle, aux, aux, ankle}});
   }
   t.push_back({"swimmer",
                0.01,
@@ -140,56 +146,64 @@ std::vector<BodyTable> gymnasium_v4() {
                 {"motor2_rot", 0.1, 0, 0, -100 * kDeg, 100 * kDeg}},
                {{"motor1_rot", 150, -1, 1}, {"motor2_rot", 150, -1, 1}},
                {35.604716740684324, 35.604716740684324, 35.604716740684324}});
-  t.push_back({"reacher",
-               0.01,
-               mjINT_RK4,
-               std::vector<Friction>(10, r1),
-               {{"joint0", 1, 1, 0},
-                {"joint1", 1, 1, 0, -3, 3},
-                {"target_x", 0, 0, 0, -0.27, 0.27},
-                {"target_y", 0, 0, 0, -0.27, 0.27}},
-               {{"joint0", 200, -1, 1}, {"joint1", 200, -1, 1}},
-               {0.035604716740684328, 0.035604716740684328, 0.0041887902047863914,
-                0.003053628059289278}});
+  t.push_back(
+      {"reacher",
+       0.01,
+       mjINT_RK4,
+       std::vector<Friction>(10, r1),
+       {{"joint0", 1, 1, 0},
+        {"joint1", 1, 1, 0, -3, 3},
+        {"target_x", 0, 0, 0, -0.27, 0.27},
+        {"target_y", 0, 0, 0, -0.27, 0.27}},
+       {{"joint0", 200, -1, 1}, {"joint1", 200, -1, 1}},
+       {0.035604716740684328, 0.035604716740684328, 0.0041887902047863914, 0.003053628059289278}});
   {
-    const double thigh = 4.7517509288062412, shin = 2.755696167183642, foot_mass = 1.7671458676442584;
+    const double thigh = 4.7517509288062412, shin = 2.755696167183642,
+                 foot_mass = 1.7671458676442584;
     const double uarm = 1.6610804848382086, larm = 1.2295401928310803;
     std::vector<Friction> friction(18, kMjDefault);
     friction[0] = r1;  // the floor: friction="1 .1 .1"
-    t.push_back(
-        {"humanoid",
-         0.003,
-         mjINT_RK4,
-         friction,
-         {{"root", 0, 0, 0},
-          {"abdomen_z", 0.02, 5, 20, -45 * kDeg, 45 * kDeg},
-          {"abdomen_y", 0.02, 5, 10, -75 * kDeg, 30 * kDeg},
-          {"abdomen_x", 0.02, 5, 10, -35 * kDeg, 35 * kDeg},
-          {"right_hip_x", 0.01, 5, 10, -25 * kDeg, 5 * kDeg},
-          {"right_hip_z", 0.01, 5, 10, -60 * kDeg, 35 * kDeg},
-          {"right_hip_y", 0.008, 5, 20, -110 * kDeg, 20 * kDeg},
-          {"right_knee", 0.006, 1, 0, -160 * kDeg, -2 * kDeg},
-          {"left_hip_x", 0.01, 5, 10, -25 * kDeg, 5 * kDeg},
-          {"left_hip_z", 0.01, 5, 10, -60 * kDeg, 35 * kDeg},
-          {"left_hip_y", 0.01, 5, 20, -110 * kDeg, 20 * kDeg},
-          {"left_knee", 0.006, 1, 1, -160 * kDeg, -2 * kDeg},
-          {"right_shoulder1", 0.0068, 1, 1, -85 * kDeg, 60 * kDeg},
-          {"right_shoulder2", 0.0051, 1, 1, -85 * kDeg, 60 * kDeg},
-          {"right_elbow", 0.0028, 1, 0, -90 * kDeg, 50 * kDeg},
-          {"left_shoulder1", 0.0068, 1, 1, -60 * kDeg, 85 * kDeg},
-          {"left_shoulder2", 0.0051, 1, 1, -60 * kDeg, 85 * kDeg},
-          {"left_elbow", 0.0028, 1, 0, -90 * kDeg, 50 * kDeg}},
-         {{"abdomen_y", 100, -0.4, 0.4},     {"abdomen_z", 100, -0.4, 0.4},
-          {"abdomen_x", 100, -0.4, 0.4},     {"right_hip_x", 100, -0.4, 0.4},
-          {"right_hip_z", 100, -0.4, 0.4},   {"right_hip_y", 300, -0.4, 0.4},
-          {"right_knee", 200, -0.4, 0.4},    {"left_hip_x", 100, -0.4, 0.4},
-          {"left_hip_z", 100, -0.4, 0.4},    {"left_hip_y", 300, -0.4, 0.4},
-          {"left_knee", 200, -0.4, 0.4},     {"right_shoulder1", 25, -0.4, 0.4},
-          {"right_shoulder2", 25, -0.4, 0.4}, {"right_elbow", 25, -0.4, 0.4},
-          {"left_shoulder1", 25, -0.4, 0.4}, {"left_shoulder2", 25, -0.4, 0.4},
-          {"left_elbow", 25, -0.4, 0.4}},
-         {8.9074623704782603, 2.2619467105846507, 6.616194128460104, thigh, shin, foot_mass,
-          thigh, shin, foot_mass, uarm, larm, uarm, larm}});
+    t.push_back({"humanoid",
+                 0.003,
+                 mjINT_RK4,
+                 friction,
+                 {{"root", 0, 0, 0},
+                  {"abdomen_z", 0.02, 5, 20, -45 * kDeg, 45 * kDeg},
+                  {"abdomen_y", 0.02, 5, 10, -75 * kDeg, 30 * kDeg},
+                  {"abdomen_x", 0.02, 5, 10, -35 * kDeg, 35 * kDeg},
+                  {"right_hip_x", 0.01, 5, 10, -25 * kDeg, 5 * kDeg},
+                  {"right_hip_z", 0.01, 5, 10, -60 * kDeg, 35 * kDeg},
+                  {"right_hip_y", 0.008, 5, 20, -110 * kDeg, 20 * kDeg},
+                  {"right_knee", 0.006, 1, 0, -160 * kDeg, -2 * kDeg},
+                  {"left_hip_x", 0.01, 5, 10, -25 * kDeg, 5 * kDeg},
+                  {"left_hip_z", 0.01, 5, 10, -60 * kDeg, 35 * kDeg},
+                  {"left_hip_y", 0.01, 5, 20, -110 * kDeg, 20 * kDeg},
+                  {"left_knee", 0.006, 1, 1, -160 * kDeg, -2 * kDeg},
+                  {"right_shoulder1", 0.0068, 1, 1, -85 * kDeg, 60 * kDeg},
+                  {"right_shoulder2", 0.0051, 1, 1, -85 * kDeg, 60 * kDeg},
+                  {"right_elbow", 0.0028, 1, 0, -90 * kDeg, 50 * kDeg},
+                  {"left_shoulder1", 0.0068, 1, 1, -60 * kDeg, 85 * kDeg},
+                  {"left_shoulder2", 0.0051, 1, 1, -60 * kDeg, 85 * kDeg},
+                  {"left_elbow", 0.0028, 1, 0, -90 * kDeg, 50 * kDeg}},
+                 {{"abdomen_y", 100, -0.4, 0.4},
+                  {"abdomen_z", 100, -0.4, 0.4},
+                  {"abdomen_x", 100, -0.4, 0.4},
+                  {"right_hip_x", 100, -0.4, 0.4},
+                  {"right_hip_z", 100, -0.4, 0.4},
+                  {"right_hip_y", 300, -0.4, 0.4},
+                  {"right_knee", 200, -0.4, 0.4},
+                  {"left_hip_x", 100, -0.4, 0.4},
+                  {"left_hip_z", 100, -0.4, 0.4},
+                  {"left_hip_y", 300, -0.4, 0.4},
+                  {"left_knee", 200, -0.4, 0.4},
+                  {"right_shoulder1", 25, -0.4, 0.4},
+                  {"right_shoulder2", 25, -0.4, 0.4},
+                  {"right_elbow", 25, -0.4, 0.4},
+                  {"left_shoulder1", 25, -0.4, 0.4},
+                  {"left_shoulder2", 25, -0.4, 0.4},
+                  {"left_elbow", 25, -0.4, 0.4}},
+                 {8.9074623704782603, 2.2619467105846507, 6.616194128460104, thigh, shin, foot_mass,
+                  thigh, shin, foot_mass, uarm, larm, uarm, larm}});
   }
   return t;
 }
@@ -220,7 +234,8 @@ std::vector<std::string> differences(const BodyTable& want, const mjModel* m) {
     const JointRow& r = want.joints[j];
     const std::string name = str(mj_id2name(m, mjOBJ_JOINT, int(j)));
     const std::string at = "joint " + std::to_string(j) + " '" + name + "'";
-    if (name != r.name) out.push_back(at + ": Gymnasium's joint " + std::to_string(j) + " is '" + r.name + "'");
+    if (name != r.name)
+      out.push_back(at + ": Gymnasium's joint " + std::to_string(j) + " is '" + r.name + "'");
     const int dof = m->jnt_dofadr[j];
     const int ndof = m->jnt_type[j] == mjJNT_FREE ? 6 : m->jnt_type[j] == mjJNT_BALL ? 3 : 1;
     for (int k = 0; k < ndof; ++k) {
@@ -243,7 +258,8 @@ std::vector<std::string> differences(const BodyTable& want, const mjModel* m) {
     if (str(joint) != r.joint)
       out.push_back(at + ": drives '" + str(joint) + "', Gymnasium's '" + r.joint + "'");
     differ(at + " gear", m->actuator_gear[6 * a], r.gear);
-    for (int i = 1; i < 6; ++i) differ(at + " gear[" + std::to_string(i) + "]", m->actuator_gear[6 * a + i], 0);
+    for (int i = 1; i < 6; ++i)
+      differ(at + " gear[" + std::to_string(i) + "]", m->actuator_gear[6 * a + i], 0);
     differ(at + " ctrllimited", m->actuator_ctrllimited[a], 1);
     differ(at + " ctrlrange low", m->actuator_ctrlrange[2 * a], r.ctrl_lo);
     differ(at + " ctrlrange high", m->actuator_ctrlrange[2 * a + 1], r.ctrl_hi);

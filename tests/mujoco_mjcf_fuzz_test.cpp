@@ -69,15 +69,45 @@ const char* kUnimal = R"(<mujoco model="unimal">
 
 // Fragments a hostile file might hold.
 const std::vector<std::string>& hostile() {
-  static const std::vector<std::string> h = {
-      "<", ">", "/>", "\"", "'", "=", "<!--", "-->", "<![CDATA[", "<?", "</body>", "<body>",
-      "</mujoco>", "<worldbody>", "&amp;", "&#0;", std::string(1, '\0'), "\xff\xfe",
-      "njmax=\"99999999999999999999999\"", "nconmax=\"-5\"", "nstack=\"2000000000\"",
-      "timestep=\"-1\"", "timestep=\"1e999\"", "timestep=\"nan\"", "pos=\"0 0\"",
-      "pos=\"1e308 1e308 1e308\"", "size=\"-1\"", "range=\"1 -1\"", "gear=\"1e300\"",
-      std::string(3000, '9'), std::string(200, '<'), "<size njmax=\"100000000\"/>",
-      "<option timestep=\"0\"/>", "<flag filterparent=\"maybe\"/>", "name=\"torso/0\"",
-      "<geom type=\"mesh\" mesh=\"none\"/>", "<include file=\"/etc/passwd\"/>", "\n", " "};
+  static const std::vector<std::string> h = {"<",
+                                             ">",
+                                             "/>",
+                                             "\"",
+                                             "'",
+                                             "=",
+                                             "<!--",
+                                             "-->",
+                                             "<![CDATA[",
+                                             "<?",
+                                             "</body>",
+                                             "<body>",
+                                             "</mujoco>",
+                                             "<worldbody>",
+                                             "&amp;",
+                                             "&#0;",
+                                             std::string(1, '\0'),
+                                             "\xff\xfe",
+                                             "njmax=\"99999999999999999999999\"",
+                                             "nconmax=\"-5\"",
+                                             "nstack=\"2000000000\"",
+                                             "timestep=\"-1\"",
+                                             "timestep=\"1e999\"",
+                                             "timestep=\"nan\"",
+                                             "pos=\"0 0\"",
+                                             "pos=\"1e308 1e308 1e308\"",
+                                             "size=\"-1\"",
+                                             "range=\"1 -1\"",
+                                             "gear=\"1e300\"",
+                                             std::string(3000, '9'),
+                                             std::string(200, '<'),
+                                             "<size njmax=\"100000000\"/>",
+                                             "<option timestep=\"0\"/>",
+                                             "<flag filterparent=\"maybe\"/>",
+                                             "name=\"torso/0\"",
+                                             "<geom type=\"mesh\" mesh=\"none\"/>",
+                                             "<include file=\"/etc/passwd\"/>",
+                                             "\n",
+                                             " "};
   return h;
 }
 
@@ -105,8 +135,10 @@ std::string mutate(std::string x, std::mt19937_64& rng) {
         const std::size_t d = x.find_first_of("0123456789", at);
         if (d == std::string::npos) break;
         const std::size_t end = x.find_first_not_of("0123456789.e-", d);
-        static const char* numbers[] = {"-1", "0", "1e999", "-1e999", "nan", "inf", "1e-320",
-                                        "2147483648", "99999999999999999999", "-0", "0x10", ""};
+        static const char* numbers[] = {"-1",     "0",          "1e999",
+                                        "-1e999", "nan",        "inf",
+                                        "1e-320", "2147483648", "99999999999999999999",
+                                        "-0",     "0x10",       ""};
         x.replace(d, (end == std::string::npos ? x.size() : end) - d, numbers[pick(12)]);
         break;
       }
@@ -163,21 +195,23 @@ void fuzz(const std::string& base, int n, std::uint64_t first_seed,
 }
 
 TEST(MjcfFuzz, UnimalMutationsLoadOrAreRefused) {
-  fuzz(kUnimal, 3000, 1000000,
-       [](const std::string& x) {
-         ModelPtr m = load_unimal_model_from_string(x, "fuzz-unimal.xml");
-         return MujocoEnv(m, std::make_unique<UnimalTask>("fuzz"));
-       },
-       "unimal");
+  fuzz(
+      kUnimal, 3000, 1000000,
+      [](const std::string& x) {
+        ModelPtr m = load_unimal_model_from_string(x, "fuzz-unimal.xml");
+        return MujocoEnv(m, std::make_unique<UnimalTask>("fuzz"));
+      },
+      "unimal");
 }
 
 TEST(MjcfFuzz, GymBodyMutationsLoadOrAreRefused) {
   const std::string hopper = read_text_file(gym_body_file("hopper"));
-  fuzz(hopper, 3000, 2000000,
-       [](const std::string& x) {
-         return MujocoEnv(load_model_from_string(x, "fuzz-hopper.xml"), make_gym_task("hopper"));
-       },
-       "hopper");
+  fuzz(
+      hopper, 3000, 2000000,
+      [](const std::string& x) {
+        return MujocoEnv(load_model_from_string(x, "fuzz-hopper.xml"), make_gym_task("hopper"));
+      },
+      "hopper");
 }
 
 }  // namespace

@@ -129,7 +129,7 @@ TEST(Unimal, FiftyTwoFeaturesPerLimb) {
   EXPECT_EQ(g(1, 45), 0.0);
   EXPECT_NEAR(g(1, 46), -30 * M_PI / 180, 1e-12);
   EXPECT_DOUBLE_EQ(g(1, 47), 0.0);
-  EXPECT_EQ(g(1, 48), 0.0);                                    // axis 48-50
+  EXPECT_EQ(g(1, 48), 0.0);  // axis 48-50
   EXPECT_DOUBLE_EQ(g(1, 49), 1.0);
   EXPECT_EQ(g(1, 50), 0.0);
   EXPECT_DOUBLE_EQ(g(1, 51), 300.0);                           // gear
@@ -267,8 +267,8 @@ TEST(Unimal, SimulatedAsMetaMorphRewritesIt) {
   EXPECT_DOUBLE_EQ(static_cast<const UnimalTask&>(env.task()).fall_threshold(), 0.275);
   // Cameras: the fixed two in the world, then the file's "side" and MetaMorph's nine on the torso.
   const std::vector<std::string> cameras = {
-      "patrol_view", "tune_camera", "side",     "incline_view", "mani_view",  "obstacle_view",
-      "ft_view",     "vt_view",     "left_view", "top_down",    "front_view", "rear_view"};
+      "patrol_view", "tune_camera", "side",      "incline_view", "mani_view",  "obstacle_view",
+      "ft_view",     "vt_view",     "left_view", "top_down",     "front_view", "rear_view"};
   ASSERT_EQ(m->ncam, int(cameras.size()));
   for (int c = 0; c < m->ncam; ++c) {
     EXPECT_EQ(mj_id2name(m, mjOBJ_CAMERA, c), cameras[std::size_t(c)]) << c;

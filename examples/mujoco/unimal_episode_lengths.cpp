@@ -56,7 +56,9 @@ int main(int argc, char** argv) {
   for (const auto& f : std::filesystem::directory_iterator(argv[1]))
     if (f.path().extension() == ".xml") files.push_back(f.path());
   std::sort(files.begin(), files.end());
-  std::printf("| body | actuators | fall threshold (m) | Random: mean (min-max) | zero action: mean (min-max) |\n");
+  std::printf(
+      "| body | actuators | fall threshold (m) | Random: mean (min-max) | zero action: mean "
+      "(min-max) |\n");
   std::printf("|---|---|---|---|---|\n");
   int zero_within_20 = 0, zero_within_1000 = 0, random_within_20 = 0, random_within_1000 = 0;
   for (const auto& file : files) {
@@ -73,10 +75,11 @@ int main(int argc, char** argv) {
       std::printf("| %s | error: %s | | | |\n", file.stem().string().c_str(), e.what());
     }
   }
-  std::printf("\n%zu bodies, %d episodes per policy, 1000 steps at most. Bodies with an episode of "
-              "at most 20 steps: %d under Random, %d under zero action; with one ending before "
-              "1000 steps: %d under Random, %d under zero action.\n",
-              files.size(), episodes, random_within_20, zero_within_20, random_within_1000,
-              zero_within_1000);
+  std::printf(
+      "\n%zu bodies, %d episodes per policy, 1000 steps at most. Bodies with an episode of "
+      "at most 20 steps: %d under Random, %d under zero action; with one ending before "
+      "1000 steps: %d under Random, %d under zero action.\n",
+      files.size(), episodes, random_within_20, zero_within_20, random_within_1000,
+      zero_within_1000);
   return 0;
 }

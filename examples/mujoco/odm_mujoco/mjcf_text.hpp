@@ -149,7 +149,8 @@ inline std::vector<Element> scan(std::string_view x, const std::string& source) 
       if (!out.back().self_closing) open.push_back(int(out.size()) - 1);
     }
   }
-  if (!open.empty()) detail::fail(source, "<" + out[std::size_t(open.back())].name + "> is never closed");
+  if (!open.empty())
+    detail::fail(source, "<" + out[std::size_t(open.back())].name + "> is never closed");
   if (out.empty()) detail::fail(source, "no element");
   return out;
 }
@@ -161,8 +162,8 @@ inline std::vector<Attribute> attributes(std::string_view x, const Element& e,
   return detail::parse_tag(x, e.open_begin + 1 + e.name.size(), end, self_closing, source, e.name);
 }
 
-inline std::optional<std::string> get(std::string_view x, const Element& e,
-                                      std::string_view name, const std::string& source) {
+inline std::optional<std::string> get(std::string_view x, const Element& e, std::string_view name,
+                                      const std::string& source) {
   for (const Attribute& a : attributes(x, e, source))
     if (a.name == name) return std::string(x.substr(a.value_begin, a.value_end - a.value_begin));
   return std::nullopt;
@@ -211,8 +212,10 @@ inline long long whole_number(std::string_view v, const std::string& field, long
   const std::string_view t = v.substr(b, e - b);
   long long out = 0;
   const auto r = std::from_chars(t.data(), t.data() + t.size(), out);
-  const std::string range = "a whole number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
-  if (t.empty() || r.ptr != t.data() + t.size() || (r.ec != std::errc() && r.ec != std::errc::result_out_of_range))
+  const std::string range =
+      "a whole number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+  if (t.empty() || r.ptr != t.data() + t.size() ||
+      (r.ec != std::errc() && r.ec != std::errc::result_out_of_range))
     detail::fail(source, field + " = " + quoted(v) + " is not " + range);
   if (r.ec == std::errc::result_out_of_range || out < lo || out > hi)
     detail::fail(source, field + " = " + quoted(v) + " is out of range: must be " + range);
@@ -234,8 +237,8 @@ inline std::vector<double> numbers(std::string_view v, std::size_t n, const std:
     if (*first == '+') ++first;  // from_chars does not take a leading '+'
     const auto r = std::from_chars(first, v.data() + end, d);
     if (r.ec != std::errc() || r.ptr != v.data() + end || !(d - d == 0))
-      detail::fail(source, field + " = " + quoted(v) + " is not " + std::to_string(n) +
-                               " finite numbers");
+      detail::fail(source,
+                   field + " = " + quoted(v) + " is not " + std::to_string(n) + " finite numbers");
     out.push_back(d);
     k = end;
   }

@@ -43,7 +43,7 @@ inline void check_loaded(const mjModel* m, const std::string& what, const char* 
 // Limits on what a compiled model may ask for. A negative or huge timestep compiles, but every
 // episode then lasts one step; a huge njmax or nstack compiles too, then mj_makeData asks for
 // gigabytes. Both are refused here, naming the value and the allowed range.
-constexpr double kMaxTimestep = 0.1;                  // s; the bodies here use 0.002-0.01
+constexpr double kMaxTimestep = 0.1;                    // s; the bodies here use 0.002-0.01
 constexpr double kMaxDataBytes = 1024.0 * 1024 * 1024;  // one mjData's stack (nstack doubles)
 inline std::string number(double v) {
   char buf[32];

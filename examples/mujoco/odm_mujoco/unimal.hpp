@@ -40,18 +40,19 @@ constexpr Index kUnimalFeatures = kUnimalLimbFeatures + 2 * kUnimalJointFeatures
 
 // MetaMorph's settings (metamorph/config.py) for the flat-terrain ("Floor") locomotion task.
 namespace metamorph {
-constexpr int kNjmax = 1000;                 // XML.NJMAX
-constexpr int kNconmax = 200;                // XML.NCONMAX
-constexpr int kGeomCondim = 3;               // XML.GEOM_CONDIM
+constexpr int kNjmax = 1000;                          // XML.NJMAX
+constexpr int kNconmax = 200;                         // XML.NCONMAX
+constexpr int kGeomCondim = 3;                        // XML.GEOM_CONDIM
 constexpr const char* kGeomFriction = "0.7 0.1 0.1";  // XML.GEOM_FRICTION
 constexpr double kFloorHalfSize[3] = {25, 20, 1};     // TERRAIN.SIZE
-constexpr double kTerrainHeight = 1.0;       // TERRAIN.SIZE[2]: the floor's top face
-constexpr double kFloorOffset = 0.2;         // TERRAIN.FLOOR_OFFSET
-constexpr double kStandHeightRatio = 0.5;    // ENV.STAND_HEIGHT_RATIO
-constexpr double kResetNoise = 5e-3;         // ENV.RESET_NOISE_SCALE
+constexpr double kTerrainHeight = 1.0;                // TERRAIN.SIZE[2]: the floor's top face
+constexpr double kFloorOffset = 0.2;                  // TERRAIN.FLOOR_OFFSET
+constexpr double kStandHeightRatio = 0.5;             // ENV.STAND_HEIGHT_RATIO
+constexpr double kResetNoise = 5e-3;                  // ENV.RESET_NOISE_SCALE
 // utils/camera.py, in the order agent.py adds them: to the torso, then to the world.
 constexpr const char* kTorsoCameras =
-    "<camera name=\"incline_view\" pos=\"-1 -10 2\" xyaxes=\"1 -0.25 0 0 0.75 2\" mode=\"trackcom\"/>"
+    "<camera name=\"incline_view\" pos=\"-1 -10 2\" xyaxes=\"1 -0.25 0 0 0.75 2\" "
+    "mode=\"trackcom\"/>"
     "<camera name=\"mani_view\" pos=\"-7.65528549 -0.24869655 4.65546087\" "
     "quat=\"0.5949708 0.3811095 -0.38163278 -0.59592086\" mode=\"trackcom\"/>"
     "<camera name=\"obstacle_view\" pos=\"-9 -1.09046514 7.51348819\" "
@@ -65,7 +66,8 @@ constexpr const char* kTorsoCameras =
 // The two fixed cameras, then the floor (floor.py; its material "grid" is visual only and left
 // out, so a file without that material loads too).
 constexpr const char* kWorldCamerasAndFloor =
-    "<camera name=\"patrol_view\" pos=\"0 -8 5\" xyaxes=\"1 0 0 0 1 2\" mode=\"fixed\" fovy=\"50\"/>"
+    "<camera name=\"patrol_view\" pos=\"0 -8 5\" xyaxes=\"1 0 0 0 1 2\" mode=\"fixed\" "
+    "fovy=\"50\"/>"
     "<camera name=\"tune_camera\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"fixed\"/>"
     "<geom name=\"floor/0\" pos=\"0 0 0\" type=\"box\" size=\"25 20 1\"/>";
 }  // namespace metamorph
@@ -87,18 +89,21 @@ inline std::string metamorph_unimal_xml(std::string x, const std::string& source
   if (m::child(es, 0, "worldbody") < 0) fail("has no <worldbody> element");
 
   for (int c; (c = m::child(es, 0, "contact")) >= 0; rescan())  // the merge drops excludes
-    x.erase(es[std::size_t(c)].open_begin, es[std::size_t(c)].close_end - es[std::size_t(c)].open_begin);
+    x.erase(es[std::size_t(c)].open_begin,
+            es[std::size_t(c)].close_end - es[std::size_t(c)].open_begin);
 
   if (const int s = m::child(es, 0, "size"); s >= 0) {
     for (const char* field : {"njmax", "nconmax", "nstack"})
       if (auto v = m::get(x, es[std::size_t(s)], field, where))
-        m::whole_number(*v, std::string("<size> ") + field, -1, std::numeric_limits<int>::max(), where);
+        m::whole_number(*v, std::string("<size> ") + field, -1, std::numeric_limits<int>::max(),
+                        where);
     m::set(x, es[std::size_t(s)], "njmax", std::to_string(metamorph::kNjmax), where);
     rescan();
     m::set(x, es[std::size_t(s)], "nconmax", std::to_string(metamorph::kNconmax), where);
   } else {
-    m::insert_first(x, es[0], "<size njmax=\"" + std::to_string(metamorph::kNjmax) + "\" nconmax=\"" +
-                                  std::to_string(metamorph::kNconmax) + "\"/>");
+    m::insert_first(x, es[0],
+                    "<size njmax=\"" + std::to_string(metamorph::kNjmax) + "\" nconmax=\"" +
+                        std::to_string(metamorph::kNconmax) + "\"/>");
   }
   rescan();
 
@@ -113,7 +118,8 @@ inline std::string metamorph_unimal_xml(std::string x, const std::string& source
   rescan();
 
   const std::string condim = std::to_string(metamorph::kGeomCondim);
-  const std::string geom = "<geom condim=\"" + condim + "\" friction=\"" + metamorph::kGeomFriction + "\"/>";
+  const std::string geom =
+      "<geom condim=\"" + condim + "\" friction=\"" + metamorph::kGeomFriction + "\"/>";
   if (const int d = m::child(es, 0, "default"); d < 0) {
     m::insert_first(x, es[0], "<default>" + geom + "</default>");
   } else if (const int g = m::child(es, d, "geom"); g < 0) {
@@ -121,7 +127,8 @@ inline std::string metamorph_unimal_xml(std::string x, const std::string& source
   } else {
     m::set(x, es[std::size_t(g)], "condim", condim, where);
     rescan();
-    m::set(x, es[std::size_t(m::child(es, d, "geom"))], "friction", metamorph::kGeomFriction, where);
+    m::set(x, es[std::size_t(m::child(es, d, "geom"))], "friction", metamorph::kGeomFriction,
+           where);
   }
   rescan();
 
@@ -138,8 +145,8 @@ inline std::string metamorph_unimal_xml(std::string x, const std::string& source
   for (int i = 0; i < 3; ++i) {
     char buf[32];
     const double p = i == 2 ? pos[2] + metamorph::kTerrainHeight : pos[std::size_t(i)];
-    lifted += std::string(i ? " " : "") +
-              std::string(buf, std::to_chars(buf, buf + sizeof buf, p).ptr);
+    lifted +=
+        std::string(i ? " " : "") + std::string(buf, std::to_chars(buf, buf + sizeof buf, p).ptr);
   }
   m::set(x, es[std::size_t(torso)], "pos", lifted, where);
   rescan();
