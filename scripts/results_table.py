@@ -163,9 +163,14 @@ def main(folder, md):
 Produced by `scripts/results.sh` (for each seed: train 1M steps with `odm train --envs 2 --threads
 2 --config scripts/results/<run>.cfg --seed <seed>`, then `odm eval --episodes 100`
 deterministic); this file is rewritten by `scripts/results_table.py` from
-`docs/results/<run>.s<seed>.summary`. Our bodies are our own MJCF written from the published
-Gymnasium v4 facts (examples/mujoco), not Gymnasium's files, so the comparison is close but not
-exact. zoo's and CleanRL's figures are their published 1M-step results (zoo's: one run each,
+`docs/results/<run>.s<seed>.summary`. Our bodies are our own MJCF files with every physical constant
+of Gymnasium v4's (examples/mujoco; tests/mujoco_gym_constants_test.cpp pins them), so they
+simulate what the published figures were measured on. The hopper, walker2d and walker2d-zoo rows were
+rerun on 2026-12-15 after those bodies' frictions were made Gymnasium's (docs/design/0039;
+earlier, with our own frictions, walker2d gave 4362 +- 632, walker2d-zoo 1557, hopper 3129 +-
+369). Those reruns shared the 2-core machine with other jobs (load averages 3.6-8.2 before each,
+listed per seed below), so their steps/s and wall times are 3-6 times the other rows' and say
+nothing about the throughput target, which the earlier, quieter hopper runs met (36.8-44.9 s). zoo's and CleanRL's figures are their published 1M-step results (zoo's: one run each,
 "not a quantitative benchmark" by its own note; CleanRL's: mean of 3 seeds). Target: at least zoo's figure on hopper and walker2d, at least CleanRL's (zoo's where
 CleanRL has none) on the others, judged on the mean over our seeds.
 
