@@ -17,5 +17,5 @@ odm=build/quickstart/examples/odm
   --config scripts/results/hopper.cfg --out "$OUT" "$@"
 "$odm" eval --checkpoint "$OUT/checkpoint.safetensors" --episodes 100
 echo "learning curve: $OUT/learning_curve.svg (per-iteration log: $OUT/progress.csv)"
-echo "expected with the defaults (1M steps, seed 0; measured on the 2-core dev machine: 44-61 s of training, 127 s beside another run):"
-echo "  return 2528.678 +- 749.484, length 675.8 +- 208.8 (rl-baselines3-zoo at 1M: 2410); other CPUs round differently"
+echo "expected with the defaults (1M steps, seed 0; measured on the 2-core dev machine: 44-61 s of training, 101-127 s beside other jobs):"
+echo "  return 3387.823 +- 561.525, length 913.4 +- 165.6 (rl-baselines3-zoo at 1M: 2410); other CPUs round differently"
