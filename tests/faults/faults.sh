@@ -33,7 +33,7 @@ expect() {
     fail "$name" "no line matching '$regex'; output: $(tail -n 3 <<< "$out" | tr '\n|' ' /')" "exit $want"
   else
     echo "ok: $name (exit $status)"
-    row "$name" "exit $want, \`$regex\`" "exit $status: $line"
+    row "$name" "exit $want, \`${regex//|/\\|}\`" "exit $status: $line"
   fi
 }
 # same FILE COPY NAME: FILE is byte-identical to the COPY taken before the case.
@@ -158,6 +158,25 @@ expect "a rollout larger than memory" 2 "100000000 steps x 64 copies \\(steps_pe
 printf 'epochs = 3000000000\n' > "$root/epochs.cfg"
 expect "epochs = 3000000000" 2 "epochs: '3000000000' is not a whole number in \\[1, 1000000\\]" "${train[@]}" --config "$root/epochs.cfg"
 expect "binary bytes in a flag are escaped" 2 "unknown body '\\\\x01\\\\x7f'" "$odm" train --body $'\x01\x7f'
+
+# --- Hostile MJCF (Unimal files) -------------------------------------------------------------
+unimal_dir="${ODM_UNIMAL_DIR:-$here/../../../shared/data/unimal-100/xml}"
+unimal="$(ls "$unimal_dir"/*.xml 2> /dev/null | head -n 1)"
+if [ -n "$unimal" ] && "$odm" train --help 2>&1 | grep -q -- "--unimal"; then
+  python3 -c 'import sys; t = open(sys.argv[1]).read(); open(sys.argv[2], "w").write(t.replace("njmax=\"2000\"", "njmax=\"" + "9" * 30000 + "\""))' "$unimal" "$root/njmax.xml"
+  expect "a Unimal file whose njmax has 30,000 digits" 2 "njmax.*out of range|njmax.*\\[-1, 2147483647\\]" \
+    "$odm" train --unimal "$root/njmax.xml" --steps 2048 --envs 1 --out "$root/x"
+  sed 's/timestep="[^"]*"/timestep="-0.01"/' "$unimal" > "$root/timestep.xml"
+  expect "a Unimal file with a negative timestep" 2 "timestep.*-0.01.*\\(0, 0.1\\]" \
+    "$odm" train --unimal "$root/timestep.xml" --steps 2048 --envs 1 --out "$root/x"
+  sed 's/timestep="[^"]*"/timestep="1e9"/' "$unimal" > "$root/timestep.xml"
+  expect "a Unimal file with a huge timestep" 2 "timestep.*1e\\+?0?9.*\\(0, 0.1\\]" \
+    "$odm" train --unimal "$root/timestep.xml" --steps 2048 --envs 1 --out "$root/x"
+  head -c 300 "$unimal" > "$root/truncated.xml"
+  expect "a truncated Unimal file" 2 "truncated.xml" "$odm" train --unimal "$root/truncated.xml" --steps 2048 --out "$root/x"
+else
+  row "hostile Unimal files (njmax, timestep, truncated)" "exit 2, named" "skipped: no Unimal files or no MuJoCo build"
+fi
 
 # --- Damaged checkpoints -----------------------------------------------------------------------
 damaged() {  # damaged NAME STATUS REGEX EDIT...: resume from the base checkpoint edited so

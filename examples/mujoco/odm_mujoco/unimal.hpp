@@ -1,6 +1,6 @@
 // Unimal bodies (MetaMorph's Unimal-100 MJCF) on flat-terrain locomotion, simulated as MetaMorph
 // simulates them (agrimgupta92/metamorph: envs/modules/agent.py, floor.py, tasks/unimal.py,
-// wrappers/hfield.py, config.py; docs/design/0039-unimal-as-metamorph.md).
+// wrappers/hfield.py, config.py; docs/design/0042-bodies-as-published.md).
 //
 // MetaMorph does not load a Unimal file as it is: it keeps the body, motors and sensors and
 // rewrites the rest, and so do we, on the text (mjcf_text.hpp): njmax 1000 and nconmax 200;
