@@ -10,6 +10,7 @@ function(odm_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
+odm_test(core_thread_pool_test)
 odm_test(gemm_test)
 odm_test(ad_elementwise_test)
 odm_test(ad_transcendental_test)

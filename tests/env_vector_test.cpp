@@ -76,40 +76,6 @@ Trace run(Index copies, int threads, std::uint64_t seed, int steps) {
   return tr;
 }
 
-TEST(ThreadPool, RunsEveryItemExactlyOnceAcrossManyRuns) {
-  // Item counts go up and down between runs: a worker still leaving one run must not claim
-  // items of the next (the pool closes a run before changing its fields).
-  for (int threads : {1, 2, 3, 5}) {
-    ThreadPool pool(threads);
-    std::vector<int> hits(64, 0);
-    for (int run = 0; run < 3000; ++run) {
-      const Index items = 1 + (run * 7919) % 61;
-      auto task = [&](Index i) { ++hits[std::size_t(i)]; };
-      pool.run(items, task);
-      for (Index i = 0; i < 64; ++i) {
-        ASSERT_EQ(hits[std::size_t(i)], i < items ? 1 : 0)
-            << "threads " << threads << " run " << run << " item " << i;
-        hits[std::size_t(i)] = 0;
-      }
-    }
-  }
-  EXPECT_THROW(ThreadPool(0), ValueError);
-}
-
-TEST(ThreadPool, RethrowsATaskExceptionAndStaysUsable) {
-  ThreadPool pool(2);
-  auto bad = [](Index i) {
-    if (i == 5) throw ValueError("item 5");
-  };
-  EXPECT_THROW(pool.run(10, bad), ValueError);
-  int sum = 0;
-  auto good = [&](Index i) { (void)i; };
-  pool.run(10, good);
-  auto single = [&](Index i) { sum += int(i) + 1; };
-  pool.run(1, single);
-  EXPECT_EQ(sum, 1);
-}
-
 TEST(VectorEnv, SameSeedGivesBitIdenticalRunsForAnyThreadCount) {
   const Trace one = run(5, 1, 42, 30);
   EXPECT_TRUE(one == run(5, 1, 42, 30));

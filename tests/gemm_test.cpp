@@ -5,7 +5,6 @@
 #include <cmath>
 #include <limits>
 #include <random>
-#include <thread>
 #include <tuple>
 #include <vector>
 
@@ -105,19 +104,6 @@ TEST(Gemm, ThreadedProductsEqualSerialOnes) {
   set_num_threads(1);
   EXPECT_THROW(set_num_threads(0), ValueError);
   EXPECT_EQ(num_threads(), 1);
-}
-
-// A pool busy with one caller's job runs a second caller's job on that caller's thread.
-TEST(ThreadPoolTest, ConcurrentCallersAllFinish) {
-  ThreadPool pool(2);
-  std::atomic<long> sum{0};
-  std::vector<std::thread> callers;
-  for (int c = 0; c < 4; ++c)
-    callers.emplace_back([&] {
-      for (int r = 0; r < 200; ++r) pool.run(8, [&](int i) { sum += i; });
-    });
-  for (auto& t : callers) t.join();
-  EXPECT_EQ(sum.load(), 4L * 200 * 28);
 }
 
 }  // namespace

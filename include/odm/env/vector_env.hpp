@@ -1,7 +1,9 @@
-// VectorEnv: N copies of an environment stepped together on a persistent thread pool.
+// VectorEnv: N copies of an environment stepped together on the process's thread pool.
 //
 // Threads (the caller included; no more than there are copies) claim copies from a shared counter
-// in small runs, so a thread the OS deschedules does not hold up the step (thread_pool.hpp).
+// in small runs, so a thread the OS deschedules does not hold up the step
+// (ThreadPool::run_claimed, core/thread_pool.hpp). The workers are the pool's, shared with the
+// kernels: a VectorEnv owns none.
 // Copy i is reset with seed + i; its later episodes start from seeds drawn from a per-copy
 // std::mt19937_64 seeded with seed + i, so a run is a function of the seed alone and not of the
 // thread count.
@@ -30,7 +32,7 @@
 
 #include "odm/env/environment.hpp"
 #include "odm/env/snapshot.hpp"
-#include "odm/env/thread_pool.hpp"
+#include "odm/core/thread_pool.hpp"
 
 namespace odm::env {
 
@@ -38,7 +40,8 @@ template <Environment E>
 class VectorEnv {
  public:
   VectorEnv(std::function<E(Index)> make, Index copies, int threads)
-      : pool_(checked_threads(copies, threads)) {
+      : threads_(checked_threads(copies, threads)) {
+    ThreadPool::global().reserve(threads_);
     envs_.reserve(std::size_t(copies));
     for (Index i = 0; i < copies; ++i) {
       envs_.push_back(make(i));
@@ -70,7 +73,7 @@ class VectorEnv {
   VectorEnv& operator=(const VectorEnv&) = delete;
 
   Index size() const { return Index(envs_.size()); }
-  int threads() const { return pool_.size(); }
+  int threads() const { return threads_; }
   const Morphology& morphology() const { return morph_; }
 
   void reset(std::uint64_t seed) {
@@ -183,7 +186,7 @@ class VectorEnv {
         errors_[std::size_t(i)] = std::current_exception();
       }
     };
-    pool_.run(size(), one_copy);
+    ThreadPool::global().run_claimed(threads_, size(), one_copy);
     for (Index i = 0; i < size(); ++i)
       if (std::exception_ptr e = errors_[std::size_t(i)]) {
         for (std::exception_ptr& f : errors_) f = nullptr;
@@ -250,6 +253,7 @@ class VectorEnv {
     }
   }
 
+  int threads_;  // taking part in a step, the caller included
   std::vector<E> envs_;
   Morphology morph_;
   std::vector<const Observation*> current_;  // into each copy's own buffer, valid until its next call
@@ -265,7 +269,6 @@ class VectorEnv {
   const RowMatrix<double>* actions_ = nullptr;
   std::uint64_t seed_ = 0;
   bool resetting_ = false, ready_ = false, stepped_once_ = false;
-  ThreadPool pool_;  // last: its threads stop before the buffers they use are destroyed
 };
 
 }  // namespace odm::env

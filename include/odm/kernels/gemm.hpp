@@ -21,7 +21,7 @@
 
 #include "odm/core/error.hpp"
 #include "odm/kernels/simd.hpp"
-#include "odm/kernels/thread_pool.hpp"
+#include "odm/kernels/threads.hpp"
 
 namespace odm::kernels {
 
@@ -294,8 +294,7 @@ inline constexpr double kParallelFlops = 1e6;  // ~5 us on one core; a hand-off 
 template <class S>
 void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B, Index ldb,
           Trans tb, S* C, Index ldc, bool accumulate) {
-  ThreadPool& pool = ThreadPool::global();
-  const int threads = pool.threads();
+  const int threads = num_threads();
   if (threads == 1 || 2.0 * double(M) * double(N) * double(K) < kParallelFlops) {
     gemm_serial(M, N, K, A, lda, ta, B, ldb, tb, C, ldc, accumulate);
     return;
@@ -306,7 +305,7 @@ void gemm(Index M, Index N, Index K, const S* A, Index lda, Trans ta, const S* B
   const Index blocks = (extent + quantum - 1) / quantum;
   const int parts = int(std::min<Index>(threads, blocks));
   const Index ras = ta == Trans::no ? lda : 1, cbs = tb == Trans::no ? 1 : ldb;
-  pool.run(parts, [&](int p) {
+  ThreadPool::global().run_strided(parts, parts, [&](Index p) {
     const Index lo = std::min(extent, blocks * p / parts * quantum);
     const Index hi = std::min(extent, blocks * (p + 1) / parts * quantum);
     if (hi <= lo) return;

@@ -167,14 +167,13 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
   // threads (0031) and enough work they are split into one contiguous range per thread.
   template <class F>
   void for_sequences(F&& fn) const {
-    kernels::ThreadPool& pool = kernels::ThreadPool::global();
     const double flops = 4.0 * double(shape_.batch) * double(tq_) * double(tk_) * double(cols());
-    const int parts = int(std::min<Index>(pool.threads(), shape_.batch));
+    const int parts = int(std::min<Index>(kernels::num_threads(), shape_.batch));
     if (parts <= 1 || flops < kernels::kParallelFlops) {
       for (Index b = 0; b < shape_.batch; ++b) fn(b);
       return;
     }
-    pool.run(parts, [&](int p) {
+    ThreadPool::global().run_strided(parts, parts, [&](Index p) {
       for (Index b = shape_.batch * p / parts; b < shape_.batch * (p + 1) / parts; ++b) fn(b);
     });
   }
