@@ -151,13 +151,25 @@ class ThreadPool {
     }
   }
 
-  // A job's go value: its generation shifted left, the low bit set for a strided job.
+  // A job's go value: its generation shifted left, the low bit set for a strided job. A wake-up
+  // (a futex call) is paid only for a worker that went to sleep: seq_cst on the flag and the
+  // value on both sides, so either the worker sees the new value or the caller sees it asleep.
   void publish(int team, std::uint64_t go) {
     for (int t = 1; t < team; ++t) {
       Worker& w = *workers_[std::size_t(t - 1)];
-      w.go.store(go, std::memory_order_release);
-      w.go.notify_one();
+      w.go.store(go, std::memory_order_seq_cst);
+      if (w.sleeping.load(std::memory_order_seq_cst)) w.go.notify_one();
     }
+  }
+
+  // The caller sleeps until value == target (after its spin ran out); the side that changes the
+  // value notifies only if caller_sleeping_ is set (the same handshake as publish).
+  template <class T>
+  void caller_sleep_until(const std::atomic<T>& value, T target) {
+    caller_sleeping_.store(true, std::memory_order_seq_cst);
+    for (T v; (v = value.load(std::memory_order_seq_cst)) != target;)
+      value.wait(v, std::memory_order_acquire);
+    caller_sleeping_.store(false, std::memory_order_relaxed);
   }
 
   void strided(int team, Index tasks) {
@@ -170,10 +182,8 @@ class ThreadPool {
     run_share(0, team, tasks);
     for (int t = 1; t < team; ++t) {  // each worker acknowledges: its tasks are its own
       Worker& w = *workers_[std::size_t(t - 1)];
-      if (spin_until([&] { return w.done.load(std::memory_order_acquire) == go; }, kStridedSpin))
-        continue;
-      for (std::uint64_t d; (d = w.done.load(std::memory_order_acquire)) != go;)
-        w.done.wait(d, std::memory_order_acquire);
+      if (!spin_until([&] { return w.done.load(std::memory_order_acquire) == go; }, kStridedSpin))
+        caller_sleep_until(w.done, go);
     }
   }
 
@@ -199,9 +209,7 @@ class ThreadPool {
     publish(team, gen << 1);
     claim_and_run(gen, 0);
     auto finished = [&] { return done_.load(std::memory_order_acquire) == items; };
-    if (spin_until(finished, kClaimedSpin)) return;
-    for (Index d; (d = done_.load(std::memory_order_acquire)) != items;)
-      done_.wait(d, std::memory_order_acquire);
+    if (!spin_until(finished, kClaimedSpin)) caller_sleep_until(done_, items);
   }
 
   // Claims runs of items of generation `gen` until none is left (or the generation has passed).
@@ -226,7 +234,8 @@ class ThreadPool {
           if (!errors_[std::size_t(t)]) errors_[std::size_t(t)] = std::current_exception();
         }
       }
-      if (done_.fetch_add(end - begin, std::memory_order_acq_rel) + (end - begin) == items && t != 0)
+      if (done_.fetch_add(end - begin, std::memory_order_seq_cst) + (end - begin) == items &&
+          t != 0 && caller_sleeping_.load(std::memory_order_seq_cst))
         done_.notify_one();
       s = state_.load(std::memory_order_acquire);
     }
@@ -243,6 +252,7 @@ class ThreadPool {
 
   struct alignas(64) Worker {
     std::atomic<std::uint64_t> go{0}, done{0};
+    std::atomic<bool> sleeping{false};
     std::thread thread;
   };
 
@@ -254,10 +264,10 @@ class ThreadPool {
       std::uint64_t now = w.go.load(std::memory_order_acquire);
       if (now == seen &&
           !spin_until([&] { return (now = w.go.load(std::memory_order_acquire)) != seen; }, spin)) {
-        while (now == seen) {
+        w.sleeping.store(true, std::memory_order_seq_cst);
+        while ((now = w.go.load(std::memory_order_seq_cst)) == seen)
           w.go.wait(seen, std::memory_order_acquire);
-          now = w.go.load(std::memory_order_acquire);
-        }
+        w.sleeping.store(false, std::memory_order_relaxed);
       }
       seen = now;
       if (now == kStop) return;
@@ -265,8 +275,8 @@ class ThreadPool {
         // The caller waits for this worker's `done`, so the job's fields stay put until then.
         spin = kStridedSpin;
         run_share(t, team_, tasks_);
-        w.done.store(now, std::memory_order_release);
-        w.done.notify_one();
+        w.done.store(now, std::memory_order_seq_cst);
+        if (caller_sleeping_.load(std::memory_order_seq_cst)) w.done.notify_one();
       } else {
         spin = kClaimedSpin;
         claim_and_run(now >> 1, t);
@@ -292,7 +302,7 @@ class ThreadPool {
   }
   void stop() {
     for (auto& w : workers_) {
-      w->go.store(kStop, std::memory_order_release);
+      w->go.store(kStop, std::memory_order_seq_cst);
       w->go.notify_one();
     }
     for (auto& w : workers_) w->thread.join();
@@ -304,6 +314,7 @@ class ThreadPool {
   std::vector<std::unique_ptr<Worker>> workers_;
   std::vector<std::exception_ptr> errors_;  // one per thread, written only by that thread
   std::atomic<int> size_{1};
+  std::atomic<bool> caller_sleeping_{false};
   std::mutex busy_;
   void (*fn_)(void*, Index) = nullptr;
   void* ctx_ = nullptr;
