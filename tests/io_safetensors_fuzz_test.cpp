@@ -62,8 +62,10 @@ Bytes valid_checkpoint() {
   Subject s;
   std::mt19937_64 rng(1);
   s.model.reset(rng);
-  for (auto& p : nn::parameters<float>(s.model))
+  for (auto& p : nn::parameters<float>(s.model)) {
     for (Index i = 0; i < p.size(); ++i) p.slot->grad[i] = float(i % 5) - 2;
+    p.slot->touched = true;  // a gradient written by hand: the step moves it
+  }
   s.adam.step();
   const auto path = std::filesystem::temp_directory_path() /
                     ("odm_fuzz_seed_" + std::to_string(::getpid()) + ".safetensors");

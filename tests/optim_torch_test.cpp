@@ -53,8 +53,8 @@ void replay(const std::string& tag, Lr lr_of, double clip = 0, std::vector<int> 
     const std::string s = std::to_string(t), n = std::to_string(t + 1);
     const bool b_frozen = std::find(frozen_b.begin(), frozen_b.end(), t) != frozen_b.end();
     m.b.set_frozen(b_frozen);
-    m.w.grad() = ref["gw" + s];
-    m.b.grad() = ref["gb" + s].transpose();
+    m.w.set_grad(ref["gw" + s]);
+    m.b.set_grad(ref["gb" + s].transpose());
     if (clip > 0) {
       EXPECT_NEAR(clip_grad_norm(params, clip), ref[tag + ".norm" + s](0, 0), kTol);
     }
@@ -150,9 +150,13 @@ TEST(Optimizer, StepDoesNotAllocate) {
   auto params = nn::parameters<double>(m);
   Adam<double> adam(params, {.weight_decay = 0.1});
   AdamW<double> adamw(params, {.weight_decay = 0.1});
+  auto touch = [&] { m.w.slot()->touched = m.b.slot()->touched = true; };
   Eigen::internal::set_is_malloc_allowed(false);
+  touch();
   adam.step();
+  touch();
   adamw.step();
+  touch();
   (void)clip_grad_norm(params, 0.1);
   Eigen::internal::set_is_malloc_allowed(true);
   SUCCEED();

@@ -209,11 +209,13 @@ class Graph {
       o->fresh = false;
       for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
     }
-    for (Slot<S>* p : params_)  // a parameter no gradient reached has gradient zero
+    for (Slot<S>* p : params_) {  // a parameter no gradient reached has gradient zero
       if (p->fresh) {
         grad_of(*p).setZero();
         p->fresh = false;
       }
+      if (p->requires_grad()) p->touched = true;  // this step's optimizer may move it
+    }
   }
 
   Arena arena_;

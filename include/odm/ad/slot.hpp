@@ -35,6 +35,9 @@ struct Slot {
   GradMode mode = GradMode::none;
   SlotKind kind = SlotKind::intermediate;
   bool fresh = true;            // adjoint not yet written in this backward pass
+  // A parameter's gradient was written (by a graph's backward, or set_grad) since the optimizer
+  // last stepped it; an optimizer moves only touched parameters (docs/design/0040).
+  bool touched = false;
   const void* owner = nullptr;  // the graph that created it (null for parameters)
   std::string name;
 

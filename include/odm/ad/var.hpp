@@ -122,6 +122,13 @@ class Param {
 
   MatrixMap<S, R, C> value() const { return MatrixMap<S, R, C>(slot()->value, rows(), cols()); }
   MatrixMap<S, R, C> grad() const { return MatrixMap<S, R, C>(slot()->grad, rows(), cols()); }
+  // Writes a gradient by hand and marks the parameter touched, as a graph's backward does, so
+  // the next optimizer step moves it (writing through grad() alone does not).
+  template <class G>
+  void set_grad(const G& g) const {
+    grad() = g;
+    slot()->touched = true;
+  }
   template <class D>
   void assign(const Eigen::DenseBase<D>& v) const {
     detail::check_assign_shape(name().empty() ? "odm::ad::Param" : name().c_str(), rows(), cols(),

@@ -28,6 +28,8 @@ struct NamedParam {
   bool row_vector = false;
   Index size() const { return slot->rows * slot->cols; }
   bool frozen() const { return slot->mode == ad::GradMode::none; }
+  // Its gradient was written since the last optimizer step (ad::Slot::touched).
+  bool touched() const { return slot->touched; }
 };
 
 // Calls f(path, param) for every parameter below module, depth first, in declaration order.

@@ -5,9 +5,11 @@
 //   then m = b1 m + (1 - b1) g;   v = b2 v + (1 - b2) g^2;   t += 1
 //        p -= lr (m / (1 - b1^t)) / (sqrt(v) / sqrt(1 - b2^t) + eps)
 //
-// Each parameter keeps its own step count t, as torch's state["step"] does: a frozen parameter
-// is skipped entirely (value, moments and t untouched), so unfreezing it later resumes its own
-// bias correction. Moments are allocated once, when the optimizer is made; step() allocates
+// Each parameter keeps its own step count t, as torch's state["step"] does: a frozen parameter,
+// and one whose gradient no graph wrote since the last step (not `touched`: one model, many
+// bodies, only the active body's modules in this step's graph; docs/design/0040), is skipped
+// entirely (value, moments and t untouched: neither momentum nor weight decay moves it), so it
+// later resumes its own bias correction, as torch skips a parameter whose grad is None. Moments are allocated once, when the optimizer is made; step() allocates
 // nothing. The state is exposed by parameter name for checkpoints (io/checkpoint.hpp).
 #pragma once
 
@@ -66,7 +68,9 @@ class AdamBase {
     const S decay = S(1 - options_.lr * options_.weight_decay);
     for (std::size_t i = 0; i < params_.size(); ++i) {
       const nn::NamedParam<S>& p = params_[i];
-      if (p.frozen()) continue;
+      const bool touched = p.slot->touched;
+      p.slot->touched = false;  // consumed: the next step needs a new gradient
+      if (p.frozen() || !touched) continue;
       AdamParamState<S>& st = state_[i];
       const long t = ++st.step;
       const double c1 = 1 - std::pow(options_.beta1, double(t));

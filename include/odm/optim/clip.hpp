@@ -9,7 +9,8 @@
 namespace odm::optim {
 
 // Scales all gradients so their joint L2 norm is at most max_norm (by max_norm / (norm + 1e-6),
-// torch's factor); returns the norm before clipping. Frozen parameters are left out.
+// torch's factor); returns the norm before clipping. Frozen parameters, and those no graph
+// touched since the last optimizer step (their gradients are stale), are left out.
 // A non-finite norm is reported, not hidden: the gradients are left as they are.
 template <class S>
 double clip_grad_norm(const std::vector<nn::NamedParam<S>>& params, double max_norm) {
@@ -18,7 +19,7 @@ double clip_grad_norm(const std::vector<nn::NamedParam<S>>& params, double max_n
                      std::to_string(max_norm));
   double sq = 0;
   for (const auto& p : params)
-    if (!p.frozen())
+    if (!p.frozen() && p.touched())
       sq += Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->grad, p.size())
                 .template cast<double>()
                 .square()
@@ -27,7 +28,7 @@ double clip_grad_norm(const std::vector<nn::NamedParam<S>>& params, double max_n
   if (std::isfinite(norm) && norm > max_norm) {
     const S scale = S(max_norm / (norm + 1e-6));
     for (const auto& p : params)
-      if (!p.frozen())
+      if (!p.frozen() && p.touched())
         Eigen::Map<Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->grad, p.size()) *= scale;
   }
   return norm;
