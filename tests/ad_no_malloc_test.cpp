@@ -1,10 +1,10 @@
 // A steady-state training step allocates nothing: every value, adjoint and scratch buffer was
-// bound when the graph was built. Checked three ways at once: Eigen's EIGEN_RUNTIME_NO_MALLOC,
-// a counting operator new, and (outside sanitizer builds) a counting malloc that every library
-// in the process goes through.
+// bound when the graph was built. Checked two ways at once: Eigen's EIGEN_RUNTIME_NO_MALLOC, and
+// the tests' allocation counter (every operator new and, outside sanitizer builds, every malloc
+// of any library in the process).
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
+
 #include <atomic>
-#include <cstdlib>
-#include <new>
 #include <vector>
 
 namespace {
@@ -21,78 +21,17 @@ std::atomic<long> g_eigen_refusals{0};
 #include "odm/nn/transformer.hpp"
 #include "support/test_support.hpp"
 
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-void count() {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-}
-}  // namespace
-
-// These replacements pair with each other (malloc/free), which GCC's heuristic cannot see.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  count();
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new(std::size_t n, std::align_val_t a) {
-  count();
-  if (void* p = std::aligned_alloc(static_cast<std::size_t>(a),
-                                   (n + static_cast<std::size_t>(a) - 1) /
-                                       static_cast<std::size_t>(a) * static_cast<std::size_t>(a)))
-    return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-
-#if !defined(__SANITIZE_ADDRESS__)
-extern "C" {
-void* __libc_malloc(std::size_t);
-void* __libc_calloc(std::size_t, std::size_t);
-void* __libc_realloc(void*, std::size_t);
-void* __libc_memalign(std::size_t, std::size_t);
-void* malloc(std::size_t n) {
-  count();
-  return __libc_malloc(n);
-}
-void* calloc(std::size_t n, std::size_t m) {
-  count();
-  return __libc_calloc(n, m);
-}
-void* realloc(void* p, std::size_t n) {
-  count();
-  return __libc_realloc(p, n);
-}
-void* aligned_alloc(std::size_t a, std::size_t n) {
-  count();
-  return __libc_memalign(a, n);
-}
-int posix_memalign(void** out, std::size_t a, std::size_t n) {
-  count();
-  *out = __libc_memalign(a, n);
-  return *out ? 0 : 12;  // ENOMEM
-}
-}
-#endif
-
 namespace odm::ad {
 namespace {
 
+// The process-wide counter (support/allocation_counter.hpp) and Eigen's refusals at once.
 struct Window {
   Window() {
-    g_allocations = 0;
     g_eigen_refusals = 0;
     Eigen::internal::set_is_malloc_allowed(false);
-    g_counting = true;
   }
-  ~Window() {
-    g_counting = false;
-    Eigen::internal::set_is_malloc_allowed(true);
-  }
+  ~Window() { Eigen::internal::set_is_malloc_allowed(true); }
+  test::AllocationWindow counter;
 };
 
 // Runs step() `steps` times inside a Window and expects no allocation seen by either counter.
@@ -102,7 +41,7 @@ void expect_no_allocation(Step&& step, int steps) {
   {
     Window w;
     for (int i = 0; i < steps; ++i) step();
-    allocations = g_allocations;
+    allocations = w.counter.count();
     refusals = g_eigen_refusals;
   }
   EXPECT_EQ(allocations, 0);
@@ -118,7 +57,7 @@ TEST(NoMalloc, TheCountersSeeAllocations) {
     delete v;
     Eigen::MatrixXf m(64, 64);  // Eigen heap allocation while forbidden
     (void)m;
-    counted = g_allocations;
+    counted = w.counter.count();
     refused = g_eigen_refusals;
   }
   EXPECT_GE(counted, 2);

@@ -1,7 +1,7 @@
 // Vector-level normalisation: RunningMeanStd against a direct computation, NormalizeObservation
 // (statistics, clipping, grid/flat agreement, freezing, checkpoint state) and ScaleReward
 // against hand computations.
-#include "env_allocation_counter.hpp"  // first: replaces the allocators
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
 
 #include <gtest/gtest.h>
 

@@ -1,6 +1,6 @@
 // VectorEnv: determinism across thread counts, the autoreset rule, errors carried out of the
 // workers with the copy index, and a steady-state step that allocates nothing.
-#include "env_allocation_counter.hpp"  // first: replaces the allocators
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
 
 #include <gtest/gtest.h>
 

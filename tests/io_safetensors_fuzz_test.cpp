@@ -3,40 +3,17 @@
 // nesting. Each input must end in a clean CheckpointError (model untouched) or a valid load;
 // anything else (another exception, a crash, a sanitizer report, a large allocation) fails.
 // scripts/fuzz_sanitized.sh runs this under AddressSanitizer and UndefinedBehaviorSanitizer.
-#include <atomic>
-#include <cstdlib>
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
+
 #include <filesystem>
 #include <fstream>
-#include <new>
 
 #include "odm/io/checkpoint.hpp"
 #include "odm/nn/mlp.hpp"
 #include "odm/optim/adam.hpp"
 #include "support/test_support.hpp"
 
-// The largest single allocation while `g_watch` is on: a lying length must not become a request.
-// Every plain form of new/delete is replaced (aligned ones are left alone), all on malloc/free.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"  // GCC pairs new with free after inlining
-static std::atomic<bool> g_watch{false};
-static std::atomic<std::size_t> g_largest{0};
-static void* watched_malloc(std::size_t n) noexcept {
-  if (g_watch.load(std::memory_order_relaxed) && n > g_largest.load(std::memory_order_relaxed))
-    g_largest.store(n, std::memory_order_relaxed);
-  return std::malloc(n ? n : 1);
-}
-void* operator new(std::size_t n) {
-  if (void* p = watched_malloc(n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return operator new(n); }
-void* operator new(std::size_t n, const std::nothrow_t&) noexcept { return watched_malloc(n); }
-void* operator new[](std::size_t n, const std::nothrow_t&) noexcept { return watched_malloc(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
-void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+// The largest single allocation while a window is open: a lying length must not become a request.
 
 namespace odm::io {
 namespace {
@@ -84,8 +61,8 @@ enum class Outcome { refused, loaded };
 Outcome feed(Subject& s, Bytes bytes, const std::string& what) {
   const auto before = s.snapshot();
   const std::size_t size = bytes.size();
-  g_largest = 0;
-  g_watch = true;
+  test::largest_allocation = 0;
+  test::counting_allocations = true;
   Outcome out = Outcome::loaded;
   try {
     const SafetensorsFile f(std::move(bytes), "fuzz");
@@ -96,8 +73,8 @@ Outcome feed(Subject& s, Bytes bytes, const std::string& what) {
   } catch (const std::exception& e) {
     ADD_FAILURE() << what << ": not a CheckpointError: " << e.what();
   }
-  g_watch = false;
-  EXPECT_LE(g_largest.load(), 2 * size + 4096) << what << ": allocated " << g_largest.load();
+  test::counting_allocations = false;
+  EXPECT_LE(test::largest_allocation.load(), 2 * size + 4096) << what << ": allocated " << test::largest_allocation.load();
   if (out == Outcome::refused) {
     EXPECT_EQ(s.snapshot(), before) << what << ": a refused load changed the model or optimizer";
   }
@@ -169,14 +146,14 @@ TEST(SafetensorsFuzz, ManyTinyEntriesStayWithinAMultipleOfTheFile) {
   std::string file(reinterpret_cast<const char*>(&n), 8);
   file += header;
   const auto* p = reinterpret_cast<const std::byte*>(file.data());
-  g_largest = 0;
-  g_watch = true;
+  test::largest_allocation = 0;
+  test::counting_allocations = true;
   const SafetensorsFile f(Bytes(p, p + file.size()), "tiny");
-  g_watch = false;
+  test::counting_allocations = false;
   EXPECT_EQ(f.tensors().size(), 20000u);
-  EXPECT_LE(g_largest.load(), 2 * file.size());
+  EXPECT_LE(test::largest_allocation.load(), 2 * file.size());
   std::printf("%zu-byte file of 20000 empty tensors: largest allocation %zu bytes (%.2fx the file)\n",
-              file.size(), g_largest.load(), double(g_largest.load()) / double(file.size()));
+              file.size(), test::largest_allocation.load(), double(test::largest_allocation.load()) / double(file.size()));
 }
 
 // A megabyte-long name or shape costs its own size, not its size times the fields it has.
@@ -194,8 +171,8 @@ TEST(SafetensorsFuzz, HugeNamesAndShapes) {
     std::string file(reinterpret_cast<const char*>(&n), 8);
     file += header;
     const auto* p = reinterpret_cast<const std::byte*>(file.data());
-    g_largest = 0;
-    g_watch = true;
+    test::largest_allocation = 0;
+    test::counting_allocations = true;
     bool refused = false;
     try {
       const SafetensorsFile f(Bytes(p, p + file.size()), "huge");
@@ -206,8 +183,8 @@ TEST(SafetensorsFuzz, HugeNamesAndShapes) {
                   m.find("unknown field 'x'") != std::string::npos)
           << m.substr(m.size() - 80);
     }
-    g_watch = false;
-    EXPECT_LE(g_largest.load(), 2 * file.size());
+    test::counting_allocations = false;
+    EXPECT_LE(test::largest_allocation.load(), 2 * file.size());
     EXPECT_EQ(refused, header != "{\"" + name + "\":{\"dtype\":\"F32\",\"shape\":[0],\"data_offsets\":[0,0]}}");
   }
 }

@@ -1,5 +1,9 @@
 // The MuJoCo adapter's core on the hopper and on small MJCF written here: Gymnasium's observation
 // order, determinism, bad input, divergence, simulator errors, truncation, no allocation per step.
+// The allocation counter sees every malloc, so MuJoCo's allocations count as much as C++ ones;
+// under AddressSanitizer (which owns malloc) those tests skip.
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
+
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -12,25 +16,6 @@
 
 #include "odm/env/vector_env.hpp"
 #include "odm_mujoco/bodies.hpp"
-
-// Counts every malloc in the process (operator new goes through malloc in libstdc++), so the
-// no-allocation test sees C++ and MuJoCo allocations alike. AddressSanitizer owns malloc itself,
-// so under it the counter is off and the allocation tests skip.
-#if defined(__SANITIZE_ADDRESS__)
-#define ODM_COUNT_MALLOC 0
-#else
-#define ODM_COUNT_MALLOC 1
-#endif
-namespace {
-std::atomic<long> g_mallocs{0};
-}
-#if ODM_COUNT_MALLOC
-extern "C" void* __libc_malloc(std::size_t);
-extern "C" void* malloc(std::size_t n) {
-  g_mallocs.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(n);
-}
-#endif
 
 namespace {
 
@@ -309,33 +294,43 @@ TEST(MujocoEnv, NoWarningLogFileIsWritten) {
 }
 
 TEST(MujocoEnv, SteadyStateStepDoesNotAllocate) {
-  if (!ODM_COUNT_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
+  if (!ODM_TEST_COUNTS_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
   for (const char* body : {"hopper", "ant", "humanoid", "reacher"}) {
     MujocoEnv env = make_gym_env(body);
     const auto n = std::size_t(env.morphology().flat_action_size());
     std::vector<double> act(n, 0.0);
     env.reset(0);
     env.step(act);
-    const long before = g_mallocs.load();
     int steps = 0;
-    for (int t = 0; t < 40; ++t, ++steps) {
-      if (env.step(act).done()) break;
+    long in_steps = 0, in_reset = 0;
+    {
+      odm::test::AllocationWindow window;
+      for (int t = 0; t < 40; ++t, ++steps) {
+        if (env.step(act).done()) break;
+      }
+      in_steps = window.count();
     }
-    EXPECT_EQ(g_mallocs.load() - before, 0) << body << " over " << steps << " steps";
+    EXPECT_EQ(in_steps, 0) << body << " over " << steps << " steps";
     EXPECT_GT(steps, 5) << body;
-    const long before_reset = g_mallocs.load();
-    env.reset(1);
-    EXPECT_EQ(g_mallocs.load() - before_reset, 0) << body << " reset";
+    {
+      odm::test::AllocationWindow window;
+      env.reset(1);
+      in_reset = window.count();
+    }
+    EXPECT_EQ(in_reset, 0) << body << " reset";
   }
 }
 
 TEST(MujocoEnv, AllocationCounterSeesAllocations) {  // so the test above can fail
-  if (!ODM_COUNT_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
-  const long before = g_mallocs.load();
-  auto* volatile v = new std::vector<double>(1000);
-  const long after = g_mallocs.load();
-  delete v;
-  EXPECT_GE(after - before, 1);
+  if (!ODM_TEST_COUNTS_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
+  long seen = 0;
+  {
+    odm::test::AllocationWindow window;
+    auto* volatile v = new std::vector<double>(1000);
+    seen = window.count();
+    delete v;
+  }
+  EXPECT_GE(seen, 1);
 }
 
 TEST(MujocoEnv, CopiesShareTheModelAndOwnTheirData) {
@@ -357,7 +352,7 @@ TEST(MujocoEnv, VectorEnvOfCopiesMatchesSingleCopies) {
   vec.reset(10);
   for (odm::Index i = 0; i < kCopies; ++i)
     EXPECT_EQ(vec.observation(i).flat, single[std::size_t(i)].reset(10 + std::uint64_t(i)).flat);
-  odm::env::RowMatrix<double> a(kCopies, 3);
+  odm::RowMatrix<double> a(kCopies, 3);
   for (int t = 0; t < 15; ++t) {  // short of any episode's end (no autoreset to mirror)
     for (odm::Index i = 0; i < a.size(); ++i) a.data()[i] = 0.2 * std::sin(0.3 * t + double(i));
     vec.step(a);
@@ -383,7 +378,7 @@ TEST(MujocoEnv, VectorEnvAutoresetsDivergingCopies) {
   odm::env::VectorEnv<MujocoEnv> vec([&](odm::Index) { return MujocoEnv(model, arm_task()); }, 3,
                                      2);
   vec.reset(0);
-  odm::env::RowMatrix<double> a = odm::env::RowMatrix<double>::Ones(3, 1);
+  odm::RowMatrix<double> a = odm::RowMatrix<double>::Ones(3, 1);
   for (int t = 0; t < 5; ++t) {
     vec.step(a);
     for (odm::Index i = 0; i < 3; ++i) {

@@ -1,31 +1,8 @@
 // The PPO trainer on the pure C++ reacher: bookkeeping (timesteps, updates, episode statistics,
 // truncations at the time limit), determinism, learning-rate annealing, approx-KL early stop,
 // faults named by iteration and place, bad configuration, and no allocation in a steady-state
-// iteration (a counting operator new).
-#include <atomic>
-#include <cstdlib>
-#include <new>
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new(std::size_t n, std::align_val_t a) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  const std::size_t al = static_cast<std::size_t>(a);
-  if (void* p = std::aligned_alloc(al, (n + al - 1) / al * al)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+// iteration (support/allocation_counter.hpp).
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
 
 #include <gtest/gtest.h>
 
@@ -251,16 +228,15 @@ TEST(Ppo, SteadyStateIterationAllocatesNothing) {
   Ppo ppo(*venv, policy, c, 1);
   ppo.iterate();
   ppo.iterate();
-  g_counting = true;  // the counter sees an allocation
-  int* probe = new int(1);
-  g_counting = false;
-  delete probe;
-  ASSERT_EQ(g_allocations.load(), 1);
-  g_allocations = 0;
-  g_counting = true;
+  {
+    test::AllocationWindow window;  // the counter sees an allocation
+    int* probe = new int(1);
+    delete probe;
+    ASSERT_EQ(window.count(), 1);
+  }
+  test::AllocationWindow window;
   ppo.iterate();
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(window.count(), 0);
 }
 
 }  // namespace
