@@ -166,7 +166,7 @@ void BM_vector_speedup(benchmark::State& state, const std::string& body) {
   two.reset(0);
   const Index n = one.morphology().flat_action_size();
   const std::vector<double> values = random_actions(kCopies, n, 5);
-  odm::env::RowMatrix<double> a(kCopies, n);
+  odm::RowMatrix<double> a(kCopies, n);
   std::copy(values.begin(), values.end(), a.data());
   Clock::duration t1{}, t2{};
   std::chrono::nanoseconds cpu2{};

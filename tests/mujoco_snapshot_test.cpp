@@ -77,7 +77,7 @@ TEST(MujocoSnapshot, UnimalBodyContinuesBitForBit) {
 
 TEST(MujocoSnapshot, VectorEnvOfCopiesContinuesBitForBit) {
   env::VectorEnv<MujocoEnv> a(gym_env_factory("ant"), 3, 2), b(gym_env_factory("ant"), 3, 1);
-  env::RowMatrix<double> act(3, 8);
+  RowMatrix<double> act(3, 8);
   auto run = [&](env::VectorEnv<MujocoEnv>& v, int from, int steps) {
     std::vector<double> out;
     for (int t = from; t < from + steps; ++t) {

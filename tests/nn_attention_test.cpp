@@ -196,11 +196,11 @@ TEST(MultiHeadAttentionLayer, GradientsSelfAndCross) {
       ([&](Graph<double>& g, const V& x) {
         AttentionContext ctx{2, false, g.mask(2, 3)};
         ctx.key_mask->assign(keep);
-        return mha(g, x[0], ctx);
+        return g.let(mha(x[0], ctx));
       }),
       (std::vector{ad::input("x", test::random_matrix(6, 4, 15))}));
   const auto r = ad::check_gradients(
-      [&](Graph<double>& g, const V& x) { return mha(g, x[0], x[1], AttentionContext{2, false, {}}); },
+      [&](Graph<double>& g, const V& x) { return g.let(mha(x[0], x[1], AttentionContext{2, false, {}})); },
       {ad::input("x", test::random_matrix(4, 4, 16)), ad::input("memory", test::random_matrix(6, 4, 17))},
       slots(mha));
   EXPECT_TRUE(r.ok) << r.message;

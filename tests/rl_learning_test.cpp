@@ -98,7 +98,7 @@ struct Bandit {
   Bandit() {
     m.name = "bandit";
     m.joints = m.obs_per_joint = m.act_per_joint = 1;
-    m.obs_mask = m.act_mask = env::RowMatrix<bool>::Constant(1, 1, true);
+    m.obs_mask = m.act_mask = RowMatrix<bool>::Constant(1, 1, true);
     m.parent = {-1};
     m.joint_names = {"j"};
     m.flat_action = {{0, 0}};

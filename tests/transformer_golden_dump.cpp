@@ -73,7 +73,7 @@ void dump_attention(const std::string& dir, std::mt19937_64& rng) {
   auto mem = g.input(batch * tk, width, ad::GradMode::accumulate);
   nn::AttentionContext ctx{batch, false, g.mask(batch, tk)};
   ctx.key_mask->assign(keep.cast<bool>());
-  auto y = mha(g, x, mem, ctx);
+  auto y = g.let(mha(x, mem, ctx));
   Dump d;
   d.add("x", random(batch * tq, width, rng));
   d.add("memory", random(batch * tk, width, rng));

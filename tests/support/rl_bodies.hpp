@@ -18,8 +18,8 @@ inline env::Morphology flat_morphology(const std::string& name, Index obs, Index
   m.joints = 1;
   m.obs_per_joint = obs;
   m.act_per_joint = act;
-  m.obs_mask = env::RowMatrix<bool>::Constant(1, obs, true);
-  m.act_mask = env::RowMatrix<bool>::Constant(1, act, true);
+  m.obs_mask = RowMatrix<bool>::Constant(1, obs, true);
+  m.act_mask = RowMatrix<bool>::Constant(1, act, true);
   m.parent = {-1};
   m.joint_names = {"root"};
   for (Index j = 0; j < act; ++j) m.flat_action.push_back({0, j});

@@ -13,6 +13,7 @@
 #include <string>
 
 #include "odm/env/morphology.hpp"
+#include "odm/env/observation.hpp"
 #include "odm/io/state_stream.hpp"
 
 namespace odm::mujoco {

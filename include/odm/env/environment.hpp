@@ -16,6 +16,7 @@
 #include <span>
 
 #include "odm/env/morphology.hpp"
+#include "odm/env/observation.hpp"
 
 namespace odm::env {
 

@@ -16,8 +16,6 @@
 
 namespace odm::env {
 
-template <class T>
-using RowMatrix = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Where one flat observation entry comes from: a (joint, feature) cell, or exteroception[index].
 struct FlatObsEntry {
@@ -115,46 +113,6 @@ inline bool same_morphology(const Morphology& a, const Morphology& b) {
          a.action_high.size() == b.action_high.size() && a.action_low == b.action_low &&
          a.action_high == b.action_high;
 }
-
-// One observation, in both forms: the per-joint grid (masked cells are 0) with exteroception, and
-// the flat vector in the body's Gymnasium order.
-struct Observation {
-  RowMatrix<double> joints;   // K x n
-  Eigen::VectorXd extero;     // x
-  Eigen::VectorXd flat;       // n_s
-
-  void resize(const Morphology& m) {
-    joints.setZero(m.joints, m.obs_per_joint);
-    extero.setZero(m.extero);
-    flat.setZero(m.flat_obs_size());
-  }
-  // Fills `flat` from the grid and exteroception, following m.flat_obs.
-  void flatten(const Morphology& m) {
-    for (Index i = 0; i < m.flat_obs_size(); ++i) {
-      const FlatObsEntry& e = m.flat_obs[std::size_t(i)];
-      flat[i] = e.source == FlatObsEntry::Source::joint ? joints(e.joint, e.feature)
-                                                        : extero[e.feature];
-    }
-  }
-};
-
-// What a finished episode reports (undiscounted return and number of steps).
-struct EpisodeEnd {
-  double episode_return = 0;
-  Index length = 0;
-};
-
-// The result of one step. `observation` is the observation after the action; when the episode
-// ended (terminated or truncated) it is that episode's final observation.
-struct Step {
-  Observation observation;
-  double reward = 0;
-  bool terminated = false;  // the task ended (a fall): do not bootstrap
-  bool truncated = false;   // cut by a limit: bootstrap from `observation`
-  bool diverged = false;    // the simulator blew up; also sets terminated
-  bool done() const { return terminated || truncated; }
-  EpisodeEnd episode;       // valid when done()
-};
 
 // Scatter a flat action (n_a) into the K x m grid (masked cells 0), and back.
 inline void action_to_grid(const Morphology& m, const Eigen::Ref<const Eigen::VectorXd>& flat,

@@ -19,7 +19,7 @@
 
 #include "odm/env/running_mean_std.hpp"
 #include "odm/env/snapshot.hpp"
-#include "odm/env/vector_environment.hpp"
+#include "odm/env/vector_environment_concept.hpp"
 
 namespace odm::env {
 

@@ -14,6 +14,7 @@
 #include <concepts>
 
 #include "odm/env/morphology.hpp"
+#include "odm/env/observation.hpp"
 #include "odm/io/state_stream.hpp"
 
 namespace odm::env {

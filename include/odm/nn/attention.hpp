@@ -44,21 +44,16 @@ struct MultiHeadAttention {
     q.reset(rng), k.reset(rng), v.reset(rng), o.reset(rng);
   }
 
-  // Self-attention of x over itself; adds one statement and returns the output.
+  // A leaf layer (nn/module.hpp): returns the attention as one expression, which the caller
+  // places in a statement of its own (g.let) or fuses into a larger one (a residual add).
+  // Self-attention of x over itself.
   template <class X>
-  ad::Var<S> operator()(ad::Graph<S>& g, const X& x, const AttentionContext& ctx) const {
-    return g.let(expr(x, x, ctx));
+  auto operator()(const X& x, const AttentionContext& ctx) const {
+    return (*this)(x, x, ctx);
   }
   // Cross-attention: queries from x, keys and values from memory.
   template <class X, class M>
-  ad::Var<S> operator()(ad::Graph<S>& g, const X& x, const M& memory,
-                        const AttentionContext& ctx) const {
-    return g.let(expr(x, memory, ctx));
-  }
-
-  // The attention as one expression, for fusing into a larger statement (a residual add).
-  template <class X, class M>
-  auto expr(const X& x, const M& memory, const AttentionContext& ctx) const {
+  auto operator()(const X& x, const M& memory, const AttentionContext& ctx) const {
     const ad::AttentionShape shape{ctx.batch, Heads, ctx.causal};
     return o(ctx.key_mask ? ad::attention(q(x), k(memory), v(memory), shape, *ctx.key_mask)
                           : ad::attention(q(x), k(memory), v(memory), shape));

@@ -1,9 +1,18 @@
-// The one visitor that names a module's parameters.
+// The layer contract, and the one visitor that names a module's parameters.
 //
 // A layer is a plain struct with `visit(f)`, calling f(name, member) for each parameter (a
 // Param) and each sub-layer (anything with visit). Names join with dots into the paths a
 // PyTorch state_dict uses ("blocks.0.attn.weight"), so one walk serves the optimizer, freezing,
 // initialisation and checkpoints.
+//
+// How a layer is called, one rule for all (docs/design/0002 for statements and expressions):
+//   * a leaf layer (Linear, LayerNorm, Embedding, MultiHeadAttention: one or a few nodes) takes
+//     its operands and returns an expression, `auto y = layer(x)`, and touches no graph: the
+//     caller decides where statements go, so a leaf fuses into a larger statement
+//     (`g.let(x + attn(h, ctx))`, `g.let(relu(fc(x)))`) at no cost;
+//   * a composite layer (Mlp, TransformerBlock, TransformerStack: a sequence of leaves) takes
+//     the graph first, `ad::Var y = layer(g, x, ...)`, adds its own statements and returns the
+//     last one as a Var, so its type stays shallow however deep the network.
 #pragma once
 
 #include <string>

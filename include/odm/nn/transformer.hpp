@@ -68,10 +68,10 @@ class TransformerBlock {
                        (has_cross() ? "this block has cross attention: pass a memory"
                                     : "this block has no cross attention, but a memory was passed"));
     const auto h = g.let(ln1(x));
-    x = g.let(x + attn.expr(h, h, self));
+    x = g.let(x + attn(h, self));
     if (memory) {
       const auto hc = g.let((*ln_cross)(x));
-      x = g.let(x + cross_attn->expr(hc, *memory, cross ? *cross : AttentionContext{self.batch}));
+      x = g.let(x + (*cross_attn)(hc, *memory, cross ? *cross : AttentionContext{self.batch}));
     }
     const auto f = activation_ == Activation::relu ? g.let(ad::relu(fc1(ln2(x))))
                                                    : g.let(ad::tanh(fc1(ln2(x))));

@@ -9,10 +9,13 @@
 #include <cmath>
 #include <cstdint>
 #include <random>
+#include <string>
 #include <vector>
 
-#include "odm/rl/policy.hpp"
-#include "odm/rl/ppo.hpp"
+#include "odm/core/eigen.hpp"
+#include "odm/core/error.hpp"
+#include "odm/env/vector_environment_concept.hpp"
+#include "odm/rl/policy.hpp"  // Agent, clip_to_bounds
 
 namespace odm::rl {
 

@@ -21,8 +21,6 @@
 
 namespace odm::rl {
 
-template <class T>
-using RowMatrix = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // How a step ended its episode.
 enum class StepEnd : std::uint8_t { none = 0, terminated = 1, truncated = 2 };

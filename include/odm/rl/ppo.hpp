@@ -31,7 +31,7 @@
 #include <string>
 #include <vector>
 
-#include "odm/env/vector_environment.hpp"
+#include "odm/env/vector_environment_concept.hpp"
 #include "odm/io/state_stream.hpp"
 #include "odm/optim/adam.hpp"
 #include "odm/optim/clip.hpp"

@@ -1,6 +1,6 @@
-// matmul(a, b) and transpose(x).
+// matmul(a, b).
 //
-// transpose() is lazy; when it wraps a matmul operand, matmul passes the transposition to the
+// When an operand is transpose(x) (shape.hpp, lazy), matmul passes the transposition to the
 // GEMM instead of copying, so matmul(x, transpose(W)) is the Linear layer's x W^T at full speed.
 // Operands that are lazy expressions are materialised first (GEMM needs memory).
 //
@@ -10,32 +10,10 @@
 #include <utility>
 
 #include "odm/ad/graph.hpp"
+#include "odm/ad/ops/shape.hpp"
 #include "odm/kernels/gemm.hpp"
 
 namespace odm::ad {
-
-template <class A>
-class Transpose : public LazyNode<Transpose<A>>, public UnaryChildren<A> {
- public:
-  using Scalar = typename A::Scalar;
-  static constexpr Index RowsAtCompileTime = A::ColsAtCompileTime;
-  static constexpr Index ColsAtCompileTime = A::RowsAtCompileTime;
-  explicit Transpose(A a) : UnaryChildren<A>{std::move(a)} {}
-  Index rows() const { return this->a_.cols(); }
-  Index cols() const { return this->a_.rows(); }
-  auto value() const { return this->a_.value().transpose(); }
-  template <class G>
-  void backward(const G& g) {
-    if (this->a_.requires_grad()) this->a_.backward(g.transpose());
-  }
-  const A& child() const { return this->a_; }
-  A& child() { return this->a_; }
-};
-
-template <Operand A>
-auto transpose(A&& a) {
-  return Transpose<expr_t<A>>(to_expr(std::forward<A>(a)));
-}
 
 using kernels::Trans;
 

@@ -1,4 +1,7 @@
-// Moving blocks around: slices, concatenation and row-major reshapes.
+// Moving blocks around: transposes, slices, concatenation and row-major reshapes.
+//
+// transpose(x) is a lazy view: no copy forward, backward hands g^T to x. As a matmul operand it
+// costs nothing at all (matmul.hpp passes the transposition to the GEMM).
 //
 // slice_rows / slice_cols and reshape (with merge_rows / split_rows) are lazy views of a stored
 // operand: no copy forward; backward adds g into the matching part of the operand's adjoint.
@@ -16,6 +19,30 @@
 #include "odm/ad/graph.hpp"
 
 namespace odm::ad {
+
+// The transpose of a value.
+template <class A>
+class Transpose : public LazyNode<Transpose<A>>, public UnaryChildren<A> {
+ public:
+  using Scalar = typename A::Scalar;
+  static constexpr Index RowsAtCompileTime = A::ColsAtCompileTime;
+  static constexpr Index ColsAtCompileTime = A::RowsAtCompileTime;
+  explicit Transpose(A a) : UnaryChildren<A>{std::move(a)} {}
+  Index rows() const { return this->a_.cols(); }
+  Index cols() const { return this->a_.rows(); }
+  auto value() const { return this->a_.value().transpose(); }
+  template <class G>
+  void backward(const G& g) {
+    if (this->a_.requires_grad()) this->a_.backward(g.transpose());
+  }
+  const A& child() const { return this->a_; }
+  A& child() { return this->a_; }
+};
+
+template <Operand A>
+auto transpose(A&& a) {
+  return Transpose<expr_t<A>>(to_expr(std::forward<A>(a)));
+}
 
 template <class A, bool Rows>
 class Slice : public LazyNode<Slice<A, Rows>>, public UnaryChildren<A> {

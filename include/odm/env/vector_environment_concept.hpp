@@ -6,6 +6,7 @@
 #include <cstdint>
 
 #include "odm/env/morphology.hpp"
+#include "odm/env/observation.hpp"
 
 namespace odm::env {
 
