@@ -28,6 +28,7 @@ namespace {
 
 using namespace odm::env;
 using odm::Index;
+using odm::RowMatrix;
 using Body = ClipAction<TimeLimit<PlanarReacher>>;
 constexpr Index kCopies = 16;
 constexpr int kFrameSkip = 1000;
