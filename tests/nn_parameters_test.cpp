@@ -198,7 +198,9 @@ TEST(Freeze, FrozenSubModuleIsUntouchedByBackwardAndAdam) {
   EXPECT_TRUE((st.exp_avg_sq == st_before.exp_avg_sq).all());
   EXPECT_EQ(adam.state("hidden0.weight").step, 4);
   EXPECT_GT((p.hidden0.weight.value() - w0_before).cwiseAbs().maxCoeff(), 0.0);
-  EXPECT_EQ(adam.state("value.weight").step, 4);  // not used by the loss, but not frozen
+  // In no graph at all (the value head is not in this loss): not frozen, but untouched, so
+  // AdamW leaves it alone too (docs/design/0040).
+  EXPECT_EQ(adam.state("value.weight").step, 0);
 
   unfreeze(p, "hidden1");
   g.forward();

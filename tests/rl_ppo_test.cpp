@@ -230,7 +230,7 @@ TEST(Ppo, SteadyStateIterationAllocatesNothing) {
   ppo.iterate();
   {
     test::AllocationWindow window;  // the counter sees an allocation
-    int* probe = new int(1);
+    int* volatile probe = new int(1);  // volatile: the compiler may not elide the pair
     delete probe;
     ASSERT_EQ(window.count(), 1);
   }
