@@ -127,7 +127,7 @@ TEST(Safetensors, AtomicWriteReplacesAndLeavesNoTemporary) {
   try {
     write_safetensors(path.parent_path() / "no_such_dir" / "x.safetensors", {{"x", Dtype::F32, {1}, &one}});
     FAIL() << "no throw";
-  } catch (const CheckpointError& e) {
+  } catch (const IoError& e) {  // a failed write is the machine's fault, not the file's (0043)
     EXPECT_NE(std::string(e.what()).find("no_such_dir/x.safetensors.tmp."), std::string::npos) << e.what();
   }
 }

@@ -4,7 +4,7 @@
 // starts, steps carried across rollout boundaries, previous actions as executed, and minibatch
 // windows equal to the windows the rollout acted on. Also: the test policy's gradients, exact
 // resume through Ppo::save_state, and no allocation in a steady-state iteration.
-#include "env_allocation_counter.hpp"  // first: replaces the allocators
+#include "support/allocation_counter.hpp"  // first: replaces the allocators
 
 #include <gtest/gtest.h>
 
@@ -409,7 +409,7 @@ TEST(Windows, SteadyStateIterationAllocatesNothing) {
     delete sink;
     Eigen::VectorXd x(100);  // and Eigen's, which go to malloc
     x.setZero();
-    ASSERT_GE(probe.count(), ODM_TEST_COUNTS_MALLOC ? 3 : 1);  // the counter sees allocations
+    ASSERT_GE(probe.count(), ODM_TEST_COUNTS_MALLOC ? 2 : 1);  // the counter sees allocations (each once)
   }
   test::AllocationWindow window;
   ppo.iterate();

@@ -9,6 +9,7 @@
 #include "../common/cli.hpp"
 #include "../common/config_text.hpp"
 #include "odm/rl/evaluate.hpp"
+#include "odm/rl/gaussian_actor.hpp"
 #include "odm/rl/mlp_actor_critic.hpp"
 #include "odm/rl/random_policy.hpp"
 #include "odm/run/run_checkpoint.hpp"

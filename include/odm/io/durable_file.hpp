@@ -19,6 +19,7 @@
 #include <cerrno>
 #include <csignal>
 #include <cstring>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -76,14 +77,15 @@ inline std::string temporary_name(const std::string& path) {
   return path + ".tmp." + std::to_string(::getpid());
 }
 
-// Replaces (or creates) `path` with `bytes`: temporary file, fsync, rename, fsync of the directory.
-// On any failure the temporary file is removed and `path` is as it was.
-inline void write_file_atomically(const std::string& path, std::string_view bytes) {
+// Replaces (or creates) `path` with the concatenation of `pieces` (written in place, not joined
+// first): temporary file, fsync, rename, fsync of the directory. On any failure the temporary
+// file is removed and `path` is as it was.
+inline void write_file_atomically(const std::string& path, std::span<const std::string_view> pieces) {
   const std::string tmp = temporary_name(path);
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) file_detail::fail(tmp, "cannot create", errno);
   try {
-    file_detail::write_all(fd, bytes.data(), bytes.size(), tmp);
+    for (std::string_view bytes : pieces) file_detail::write_all(fd, bytes.data(), bytes.size(), tmp);
     if (::fsync(fd) != 0) file_detail::fail(tmp, "fsync failed", errno);
   } catch (...) {
     ::close(fd);
@@ -101,6 +103,9 @@ inline void write_file_atomically(const std::string& path, std::string_view byte
     file_detail::fail(path, "cannot rename " + tmp + " to it", err);
   }
   sync_directory(parent_directory(path));
+}
+inline void write_file_atomically(const std::string& path, std::string_view bytes) {
+  write_file_atomically(path, std::span<const std::string_view>(&bytes, 1));
 }
 
 // An append-only file (a log): each append() reaches the file whole or throws, and is flushed to

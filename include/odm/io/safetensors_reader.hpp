@@ -39,34 +39,36 @@ inline constexpr std::size_t kMaxRank = 64;
 class SafetensorsFile {
  public:
   // Reads and validates the whole file.
+  // Reads and validates the file: the header first, then (only if the header and the layout it
+  // declares fit the file) the tensor bytes, so a huge or hostile file is refused before its size
+  // is allocated.
   static SafetensorsFile read(const std::string& path) {
     const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
     if (fd < 0) detail::throw_errno(path, "cannot open");
-    std::vector<std::byte> bytes;
     try {
       struct stat st {};
       if (::fstat(fd, &st) != 0) detail::throw_errno(path, "cannot stat");
       if (!S_ISREG(st.st_mode)) throw CheckpointError(path + ": not a regular file");
-      bytes.resize(std::size_t(st.st_size));
-      std::size_t got = 0;
-      while (got < bytes.size()) {
-        const ssize_t r = ::read(fd, bytes.data() + got, bytes.size() - got);
-        if (r < 0 && errno == EINTR) continue;
-        if (r < 0) detail::throw_errno(path, "read failed");
-        if (r == 0) throw CheckpointError(path + ": file shrank while it was read");
-        got += std::size_t(r);
-      }
+      const std::uint64_t size = std::uint64_t(st.st_size);
+      std::vector<std::byte> bytes;
+      read_into(fd, bytes, std::min<std::uint64_t>(size, 8), path);
+      std::uint64_t n = 0;
+      if (bytes.size() == 8) std::memcpy(&n, bytes.data(), 8);
+      if (bytes.size() == 8 && n <= kMaxHeaderBytes && n <= size - 8)
+        read_into(fd, bytes, 8 + n, path);
+      SafetensorsFile file(std::move(bytes), path, size);  // validates the header against `size`
+      read_into(fd, file.bytes_, size, path);
+      ::close(fd);
+      return file;
     } catch (...) {
       ::close(fd);
       throw;
     }
-    ::close(fd);
-    return SafetensorsFile(std::move(bytes), path);
   }
 
   // Validates a file already in memory; `source` names it in errors.
   SafetensorsFile(std::vector<std::byte> bytes, std::string source)
-      : bytes_(std::move(bytes)), source_(std::move(source)) {
+      : bytes_(std::move(bytes)), source_(std::move(source)), file_size_(bytes_.size()) {
     parse();
   }
 
@@ -104,17 +106,36 @@ class SafetensorsFile {
  private:
   [[noreturn]] void fail(const std::string& what) const { throw CheckpointError(source_ + ": " + what); }
 
+  // The first bytes of a file of file_size bytes (at least its header, when it has one in range).
+  SafetensorsFile(std::vector<std::byte> prefix, std::string source, std::uint64_t file_size)
+      : bytes_(std::move(prefix)), source_(std::move(source)), file_size_(file_size) {
+    parse();
+  }
+
+  // Grows `bytes` to `size` bytes from fd's current position.
+  static void read_into(int fd, std::vector<std::byte>& bytes, std::uint64_t size, const std::string& path) {
+    std::size_t got = bytes.size();
+    bytes.resize(std::size_t(size));
+    while (got < bytes.size()) {
+      const ssize_t r = ::read(fd, bytes.data() + got, bytes.size() - got);
+      if (r < 0 && errno == EINTR) continue;
+      if (r < 0) detail::throw_errno(path, "read failed");
+      if (r == 0) throw CheckpointError(path + ": file shrank while it was read");
+      got += std::size_t(r);
+    }
+  }
+
   void parse() {
-    if (bytes_.size() < 8)
-      fail("file is " + std::to_string(bytes_.size()) + " bytes, too short for the 8-byte header length");
+    if (file_size_ < 8)
+      fail("file is " + std::to_string(file_size_) + " bytes, too short for the 8-byte header length");
     std::uint64_t n = 0;
     std::memcpy(&n, bytes_.data(), 8);
     if (n > kMaxHeaderBytes)
       fail("header length " + std::to_string(n) + " exceeds the limit of " +
            std::to_string(kMaxHeaderBytes) + " bytes");
-    if (n > bytes_.size() - 8)
+    if (n > file_size_ - 8)
       fail("header length " + std::to_string(n) + " runs past the end of the file (" +
-           std::to_string(bytes_.size()) + " bytes)");
+           std::to_string(file_size_) + " bytes)");
     buffer_start_ = 8 + std::size_t(n);
     const std::string_view header(reinterpret_cast<const char*>(bytes_.data()) + 8, std::size_t(n));
     if (header.empty() || header[0] != '{') fail("header does not start with '{'");
@@ -212,7 +233,7 @@ class SafetensorsFile {
     for (std::size_t i = 1; i < by_name.size(); ++i)
       if (tensors_[by_name[i]].name == tensors_[by_name[i - 1]].name)
         fail("tensor '" + tensors_[by_name[i]].name + "' appears twice");
-    const std::uint64_t buffer = bytes_.size() - buffer_start_;
+    const std::uint64_t buffer = file_size_ - buffer_start_;
     for (const TensorInfo& t : tensors_) {
       if (t.begin > t.end)
         fail("tensor '" + t.name + "': data_offsets [" + std::to_string(t.begin) + ", " +
@@ -246,8 +267,9 @@ class SafetensorsFile {
     by_name_ = std::move(by_name);
   }
 
-  std::vector<std::byte> bytes_;
+  std::vector<std::byte> bytes_;  // the whole file once read() returns
   std::string source_;
+  std::uint64_t file_size_ = 0;  // what the header is checked against; bytes_ may hold only the header yet
   std::size_t buffer_start_ = 0;
   std::vector<TensorInfo> tensors_;
   std::vector<std::size_t> by_name_;

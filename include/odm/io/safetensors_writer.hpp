@@ -2,16 +2,14 @@
 // memory, and the atomic write to disk (temporary file, fsync, rename, fsync of the directory).
 #pragma once
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include "odm/io/durable_file.hpp"
 #include "odm/io/safetensors_format.hpp"
 
 namespace odm::io {
@@ -91,64 +89,17 @@ inline std::vector<std::byte> safetensors_bytes(const std::vector<TensorView>& t
   return out;
 }
 
-namespace detail {
-inline void write_all(int fd, const void* data, std::size_t n, const std::string& path) {
-  const auto* p = static_cast<const char*>(data);
-  while (n > 0) {
-    const ssize_t w = ::write(fd, p, std::min<std::size_t>(n, std::size_t(1) << 30));
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      throw_errno(path, "write failed");
-    }
-    p += w;
-    n -= std::size_t(w);
-  }
-}
-
-inline std::string parent_directory(const std::string& path) {
-  const auto slash = path.rfind('/');
-  if (slash == std::string::npos) return ".";
-  return slash == 0 ? "/" : path.substr(0, slash);
-}
-}  // namespace detail
-
-// Writes a safetensors file atomically: `path.tmp.<pid>`, fsync, rename over path, fsync of the
-// directory. On any failure the temporary file is removed and path is as it was.
+// Writes a safetensors file atomically (io::write_file_atomically: `path.tmp.<pid>`, fsync,
+// rename over path, fsync of the directory), straight from the tensors' memory. On any failure
+// the temporary file is removed, path is as it was, and an IoError names the reason.
 inline void write_safetensors(const std::string& path, const std::vector<TensorView>& tensors,
                               const MetadataEntries& metadata = {}) {
   const std::string header = safetensors_header(tensors, metadata);
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) detail::throw_errno(tmp, "cannot create");
-  try {
-    const std::uint64_t n = header.size();
-    detail::write_all(fd, &n, 8, tmp);
-    detail::write_all(fd, header.data(), header.size(), tmp);
-    for (const TensorView& t : tensors) detail::write_all(fd, t.data, tensor_bytes(t), tmp);
-    if (::fsync(fd) != 0) detail::throw_errno(tmp, "fsync failed");
-    const int closed = ::close(fd);
-    if (closed != 0) {
-      ::unlink(tmp.c_str());
-      detail::throw_errno(tmp, "close failed");
-    }
-  } catch (...) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw;
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    errno = err;
-    detail::throw_errno(path, "cannot rename " + tmp + " to it");
-  }
-  const std::string dir = detail::parent_directory(path);
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {  // the rename is durable once its directory is
-    const int synced = ::fsync(dfd);
-    ::close(dfd);
-    if (synced != 0) detail::throw_errno(dir, "fsync of the directory failed");
-  }
+  const std::uint64_t n = header.size();
+  std::vector<std::string_view> pieces = {{reinterpret_cast<const char*>(&n), 8}, header};
+  for (const TensorView& t : tensors)
+    pieces.emplace_back(static_cast<const char*>(t.data), std::size_t(tensor_bytes(t)));
+  write_file_atomically(path, pieces);
 }
 
 }  // namespace odm::io
