@@ -243,13 +243,15 @@ TEST(Unimal, SimulatedAsMetaMorphRewritesIt) {
   EXPECT_EQ(m->njmax, 1000);
   EXPECT_EQ(m->nconmax, 200);
   EXPECT_DOUBLE_EQ(m->opt.timestep, 0.005);
-  // The floor: box "floor/0", half-size 25 x 20 x 1 at the origin, the default class's friction.
+  // The floor: box "floor/0", half-size 100 x 100 x 1 (configs/ft.yaml) at the origin, the
+  // default class's friction.
   const int floor = mj_name2id(m, mjOBJ_GEOM, "floor/0");
   ASSERT_EQ(floor, 0);
   EXPECT_EQ(m->geom_type[floor], mjGEOM_BOX);
   EXPECT_EQ(m->geom_bodyid[floor], 0);
+  const double half_size[3] = {100, 100, 1};
   for (int i = 0; i < 3; ++i) {
-    EXPECT_EQ(m->geom_size[3 * floor + i], metamorph::kFloorHalfSize[i]) << i;
+    EXPECT_EQ(m->geom_size[3 * floor + i], half_size[i]) << i;
     EXPECT_EQ(m->geom_pos[3 * floor + i], 0.0) << i;
   }
   const double friction[3] = {0.7, 0.1, 0.1};
@@ -276,6 +278,15 @@ TEST(Unimal, SimulatedAsMetaMorphRewritesIt) {
     EXPECT_EQ(m->cam_mode[c], c < 2 ? mjCAMLIGHT_FIXED : mjCAMLIGHT_TRACKCOM) << c;
   }
   EXPECT_NEAR(m->cam_fovy[0], 50, 1e-12);
+  // In the world: the light, the floor, then the fixed cameras (ft.yaml runs Agent, then Floor,
+  // and each inserts at index 1), then the body.
+  const std::string text = metamorph_unimal_xml(read_text_file(file), file.string());
+  const auto light = text.find("<light"), floor_at = text.find("\"floor/0\""),
+             patrol = text.find("\"patrol_view\""), body = text.find("<body name=\"torso/0\"");
+  ASSERT_NE(light, std::string::npos);
+  EXPECT_LT(light, floor_at);
+  EXPECT_LT(floor_at, patrol);
+  EXPECT_LT(patrol, body);
   // Sensors: the file's, in its order (imu_vel reads 0:9, TerminateOnRotation 9:12, touch 12:).
   const int types[] = {mjSENS_ACCELEROMETER, mjSENS_GYRO, mjSENS_VELOCIMETER, mjSENS_SUBTREEANGMOM};
   ASSERT_EQ(m->nsensor, 4 + 9);  // and one touch sensor per body (torso + 8 limbs)

@@ -6,13 +6,14 @@
 // rewrites the rest, and so do we, on the text (mjcf_text.hpp): njmax 1000 and nconmax 200;
 // filterparent enabled (a limb never collides with its parent); the default geom class condim 3
 // and friction 0.7 0.1 0.1; the file's <contact> excludes dropped (its merge does not carry
-// them); a floor box "floor/0" of half-size 25 x 20 x 1 at the origin, taking the default class,
-// whose top face (z = 1) is the ground; the torso lifted by that terrain height; its 9 tracking
-// cameras and 2 fixed ones. Every body (torso/0 and each limb/N) is one token with MetaMorph's 52
-// features in its order (config.py PROPRIOCEPTIVE_OBS_TYPES): a 30-value limb part and two 11-value
-// joint slots, slot 0 for limbx/N and slot 1 for limby/N. Bodies are padded to 12 tokens (24
-// action slots) with masks; the flat observation and action hold the present cells only, in
-// token order (docs/design/0018-unimal.md).
+// them); a floor box "floor/0" of half-size 100 x 100 x 1 at the origin (configs/ft.yaml, the
+// flat-terrain training config), taking the default class, whose top face (z = 1) is the ground;
+// the torso lifted by that terrain height; its 9 tracking cameras and 2 fixed ones. Every body
+// (torso/0 and each limb/N) is one token with MetaMorph's 52 features in its order (config.py
+// PROPRIOCEPTIVE_OBS_TYPES): a 30-value limb part and two 11-value joint slots, slot 0 for
+// limbx/N and slot 1 for limby/N. Bodies are padded to 12 tokens (24 action slots) with masks;
+// the flat observation and action hold the present cells only, in token order
+// (docs/design/0018-unimal.md).
 // Reward: torso x velocity. Reset: every qpos and qvel += U(-0.005, 0.005). Terminated when the
 // torso's height above the ground, rounded to 3 decimals, is at most half of (its height in the
 // file minus the floor offset 0.2). 1000 steps of 4 x the file's timestep (0.005 s).
@@ -38,13 +39,13 @@ constexpr Index kUnimalLimbFeatures = 30;
 constexpr Index kUnimalJointFeatures = 11;
 constexpr Index kUnimalFeatures = kUnimalLimbFeatures + 2 * kUnimalJointFeatures;  // 52
 
-// MetaMorph's settings (metamorph/config.py) for the flat-terrain ("Floor") locomotion task.
+// MetaMorph's settings for the flat-terrain ("Floor") locomotion task: metamorph/config.py, with
+// configs/ft.yaml (the config its README trains with) over it for TERRAIN.SIZE and ENV.MODULES.
 namespace metamorph {
 constexpr int kNjmax = 1000;                          // XML.NJMAX
 constexpr int kNconmax = 200;                         // XML.NCONMAX
 constexpr int kGeomCondim = 3;                        // XML.GEOM_CONDIM
 constexpr const char* kGeomFriction = "0.7 0.1 0.1";  // XML.GEOM_FRICTION
-constexpr double kFloorHalfSize[3] = {25, 20, 1};     // TERRAIN.SIZE
 constexpr double kTerrainHeight = 1.0;                // TERRAIN.SIZE[2]: the floor's top face
 constexpr double kFloorOffset = 0.2;                  // TERRAIN.FLOOR_OFFSET
 constexpr double kStandHeightRatio = 0.5;             // ENV.STAND_HEIGHT_RATIO
@@ -63,13 +64,14 @@ constexpr const char* kTorsoCameras =
     "<camera name=\"top_down\" pos=\"0 0 20\" xyaxes=\"1 0 0 0 1 0\" mode=\"trackcom\"/>"
     "<camera name=\"front_view\" pos=\"-6 0 6\" xyaxes=\"0 -1 0 0.7 0 0.75\" mode=\"trackcom\"/>"
     "<camera name=\"rear_view\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"trackcom\"/>";
-// The two fixed cameras, then the floor (floor.py; its material "grid" is visual only and left
-// out, so a file without that material loads too).
-constexpr const char* kWorldCamerasAndFloor =
+// The floor, then the two fixed cameras: ft.yaml's ENV.MODULES runs Agent (cameras inserted at
+// index 1) before Floor (floor.py: the floor inserted at index 1, ahead of them). Its material
+// "grid" is visual only and left out, so a file without that material loads too.
+constexpr const char* kWorldFloorAndCameras =
+    "<geom name=\"floor/0\" pos=\"0 0 0\" type=\"box\" size=\"100 100 1\"/>"
     "<camera name=\"patrol_view\" pos=\"0 -8 5\" xyaxes=\"1 0 0 0 1 2\" mode=\"fixed\" "
     "fovy=\"50\"/>"
-    "<camera name=\"tune_camera\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"fixed\"/>"
-    "<geom name=\"floor/0\" pos=\"0 0 0\" type=\"box\" size=\"25 20 1\"/>";
+    "<camera name=\"tune_camera\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"fixed\"/>";
 }  // namespace metamorph
 
 // The Unimal file's text rewritten as MetaMorph rewrites it (see the top of this file). Values
@@ -158,13 +160,13 @@ inline std::string metamorph_unimal_xml(std::string x, const std::string& source
     m::insert_first(x, es[std::size_t(torso)], metamorph::kTorsoCameras);
   }
   rescan();
-  // World cameras and the floor after the world's first element (its light), as agent.py and
-  // floor.py insert them at index 1 of MetaMorph's template.
+  // The floor and world cameras after the world's first element (its light), as floor.py and
+  // agent.py insert them at index 1 of MetaMorph's template.
   const int first = m::first_child(es, w);
   if (first >= 0 && es[std::size_t(first)].name != "body") {
-    x.insert(es[std::size_t(first)].close_end, metamorph::kWorldCamerasAndFloor);
+    x.insert(es[std::size_t(first)].close_end, metamorph::kWorldFloorAndCameras);
   } else {
-    m::insert_first(x, es[std::size_t(w)], metamorph::kWorldCamerasAndFloor);
+    m::insert_first(x, es[std::size_t(w)], metamorph::kWorldFloorAndCameras);
   }
   return x;
 }
