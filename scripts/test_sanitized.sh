@@ -1,15 +1,34 @@
 #!/usr/bin/env bash
-# CI: the whole test suite (library, trainer, run-state reader, config parser, Unimal loader,
-# MuJoCo adapter, fault script, fuzz tests) built with AddressSanitizer and UndefinedBehaviorSanitizer
-# (float-cast-overflow included) in build/sanitize (the `sanitize` preset). Any sanitizer report,
-# any allocation over 256 MiB or any test failure makes it exit non-zero.
+# CI: under AddressSanitizer and UndefinedBehaviorSanitizer (float-cast-overflow included), in
+# build/sanitize (the `sanitize` preset), every test of code that reads what a user or a disk
+# hands a run: the trainer and its scripts (signals, resume, the fault script), the run machinery
+# and run state, the settings parser, checkpoints and safetensors, the environments and their
+# snapshots, the MuJoCo adapter and the Unimal loader, PPO and its windows, the thread pool, and
+# every fuzz test. Any sanitizer report, any allocation over 256 MiB or any failure exits non-zero.
+#
+#   bash scripts/test_sanitized.sh          that set (CI)
+#   bash scripts/test_sanitized.sh --all    every test, the numeric ad/nn/optim suites and the
+#                                           PyTorch golden tests too (about 55 CPU-minutes to
+#                                           build here, too long for CI's 30 minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/packages.sh
 ensure_packages cmake make g++ libeigen3-dev googletest libgtest-dev python3-torch libmujoco-dev
 cmake --preset sanitize >/dev/null
-cmake --build build/sanitize -j"$(nproc)"
-# halt_on_error: the first report fails its test; abort_on_error gives a core-free abort either way.
 export ASAN_OPTIONS="halt_on_error=1:detect_leaks=1:max_allocation_size_mb=256:allocator_may_return_null=0"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
-ctest --preset sanitize -j"$(nproc)" --timeout 900
+if [ "${1:-}" = "--all" ]; then
+  cmake --build build/sanitize -j"$(nproc)"
+  exec ctest --preset sanitize -j"$(nproc)" --timeout 900
+fi
+targets=(odm_trainer env_info
+  run_test run_inputs_fuzz_test io_test io_safetensors_test io_checkpoint_test io_safetensors_fuzz_test
+  io_state_stream_test env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test
+  env_snapshot_test mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test
+  mujoco_gym_constants_test mujoco_mjcf_fuzz_test rl_gae_test rl_ppo_test rl_window_test
+  core_thread_pool_test optim_test)
+cmake --build build/sanitize -j"$(nproc)" --target "${targets[@]}"
+# Tests of targets not built here are not discovered; the script tests that need other programs
+# (PyTorch golden files, the package consumer, compile-fail cases, fit_function) are left out.
+exec ctest --preset sanitize -j"$(nproc)" --timeout 900 \
+  -E '^(compile_fail|consumer|golden|torch)\.|^example\.fit_function'
