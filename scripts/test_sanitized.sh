@@ -4,11 +4,13 @@
 # hands a run: the trainer and its scripts (signals, resume, the fault script), the run machinery
 # and run state, the settings parser, checkpoints and safetensors, the environments and their
 # snapshots, the MuJoCo adapter and the Unimal loader, PPO and its windows, the thread pool, and
-# every fuzz test. Any sanitizer report, any allocation over 256 MiB or any failure exits non-zero.
+# every fuzz test (environments and PPO through their snapshot, trainer and window suites). Any
+# sanitizer report, any allocation over 256 MiB or any failure exits non-zero.
 #
 #   bash scripts/test_sanitized.sh          that set (CI)
-#   bash scripts/test_sanitized.sh --all    every test, the numeric ad/nn/optim suites and the
-#                                           PyTorch golden tests too (about 55 CPU-minutes to
+#   bash scripts/test_sanitized.sh --all    every test: also the numeric ad/nn/optim/gae suites,
+#                                           the environments' own suites, the gym constants and
+#                                           the PyTorch golden tests (about 55 CPU-minutes to
 #                                           build here, too long for CI's 30 minutes)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,10 +25,8 @@ if [ "${1:-}" = "--all" ]; then
 fi
 targets=(odm_trainer env_info
   run_test run_inputs_fuzz_test io_test io_safetensors_test io_checkpoint_test io_safetensors_fuzz_test
-  io_state_stream_test env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test
-  env_snapshot_test mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test
-  mujoco_gym_constants_test mujoco_mjcf_fuzz_test rl_gae_test rl_ppo_test rl_window_test
-  core_thread_pool_test optim_test)
+  io_state_stream_test env_snapshot_test mujoco_env_test mujoco_unimal_test mujoco_snapshot_test
+  mujoco_mjcf_fuzz_test rl_ppo_test rl_window_test core_thread_pool_test)
 cmake --build build/sanitize -j"$(nproc)" --target "${targets[@]}"
 # Tests of targets not built here are not discovered; the script tests that need other programs
 # (PyTorch golden files, the package consumer, compile-fail cases, fit_function) are left out.
