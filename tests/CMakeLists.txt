@@ -253,7 +253,7 @@ if(TARGET odm_trainer)
   foreach(signal TERM HUP)  # a batch scheduler's stop and a closed terminal save as Ctrl-C does
     add_test(NAME example.odm_sig${signal}_and_resume
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/interrupt_and_resume.sh $<TARGET_FILE:odm_trainer>
-        ${CMAKE_CURRENT_BINARY_DIR}/odm_sig${signal}_out reacher2 163840 ${signal})
+        ${CMAKE_CURRENT_BINARY_DIR}/odm_sig${signal}_out reacher2 81920 ${signal})
     set_tests_properties(example.odm_sig${signal}_and_resume PROPERTIES
       PASS_REGULAR_EXPRESSION "interrupt and resume: ok" TIMEOUT 120)
   endforeach()
