@@ -11,6 +11,7 @@
 #include "odm/data/d4rl_file.hpp"
 #include "odm/data/minari_file.hpp"
 #include "support/data_fixtures.hpp"
+#include "support/error_of.hpp"
 
 namespace odm::data {
 namespace {
@@ -58,14 +59,10 @@ void expect_same(const Dataset& a, const Dataset& b) {
   EXPECT_EQ(a.statistics.obs_mean, b.statistics.obs_mean);
 }
 
+// The message of the ValueError f throws (tests/support/error_of.hpp).
 template <class F>
 std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ValueError& e) {
-    return e.what();
-  }
-  return "no error";
+  return test::error_of<ValueError>(std::forward<F>(f));
 }
 
 #define EXPECT_ERROR(call, text)                                                     \

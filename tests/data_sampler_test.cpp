@@ -9,6 +9,7 @@
 
 #include "odm/data/window_sampler.hpp"
 #include "support/data_fixtures.hpp"
+#include "support/error_of.hpp"
 
 namespace odm::data {
 namespace {
@@ -172,14 +173,10 @@ TEST(WindowSampler, SamplesWithoutAllocating) {
   EXPECT_EQ(window.count(), 0);
 }
 
+// The message of the ValueError f throws (tests/support/error_of.hpp).
 template <class F>
 std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const ValueError& e) {
-    return e.what();
-  }
-  return "no error";
+  return test::error_of<ValueError>(std::forward<F>(f));
 }
 
 TEST(WindowSampler, RefusesBadConfigurationsByName) {

@@ -28,12 +28,7 @@ inline data::Dataset make_dataset(const env::Morphology& body, Index n, Index ma
   d.body = body;
   d.pioneer = "test pioneer: seed " + std::to_string(seed);
   const Index ns = body.flat_obs_size(), na = body.flat_action_size();
-  d.observations.resize(n, ns);
-  d.next_observations.resize(n, ns);
-  d.actions.resize(n, na);
-  d.rewards.resize(n);
-  d.terminals.assign(std::size_t(n), 0);
-  d.timeouts.assign(std::size_t(n), 0);
+  d.resize(n);
   for (Index i = 0; i < n; ++i) {
     for (Index j = 0; j < ns; ++j) d.observations(i, j) = cell(i, j, 1), d.next_observations(i, j) = cell(i, j, 2);
     for (Index j = 0; j < na; ++j) d.actions(i, j) = cell(i, j, 3) / 8.0f;

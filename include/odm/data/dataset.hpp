@@ -45,6 +45,19 @@ struct Dataset {
   }
   Index episodes() const { return Index(episode_starts().size()) - 1; }
 
+  // n rows at the body's widths, every flag cleared, next_observations sized too (values
+  // unspecified): one place that knows which columns a dataset of n steps has. Infos stay as
+  // they are; statistics are recomputed by finish().
+  void resize(Index n) {
+    const Index ns = body.flat_obs_size(), na = body.flat_action_size();
+    observations.resize(n, ns);
+    next_observations.resize(n, ns);
+    actions.resize(n, na);
+    rewards.resize(n);
+    terminals.assign(std::size_t(n), 0);
+    timeouts.assign(std::size_t(n), 0);
+  }
+
   // Throws ValueError naming the column, row and column index of the first problem: lengths
   // that differ, widths that are not the body's, flags other than 0/1, NaN or infinity.
   // `where` prefixes the message (the file's name).

@@ -110,12 +110,7 @@ inline Dataset read_minari(const std::string& path, const env::Morphology* body 
   Index n = 0;
   for (Index T : lengths) n += T;
   const Index ns = d.body.flat_obs_size(), na = d.body.flat_action_size();
-  d.observations.resize(n, ns);
-  d.next_observations.resize(n, ns);
-  d.actions.resize(n, na);
-  d.rewards.resize(n);
-  d.terminals.assign(std::size_t(n), 0);
-  d.timeouts.assign(std::size_t(n), 0);
+  d.resize(n);
   Index row = 0;
   for (Index e = 0; e < episodes; ++e) {
     const std::string name = "episode_" + std::to_string(e);
