@@ -107,6 +107,7 @@ endif()
 # Attention, a transformer block and a stack against the same modules in PyTorch (float64):
 # weights go through an odm checkpoint, outputs and every gradient must match to 1e-9.
 add_executable(transformer_golden_dump transformer_golden_dump.cpp)
+target_include_directories(transformer_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(transformer_golden_dump PRIVATE odm::odm odm_warnings)
 add_test(NAME torch.transformer_golden
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_transformer_golden.sh $<TARGET_FILE:transformer_golden_dump>)

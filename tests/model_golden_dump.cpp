@@ -6,7 +6,6 @@
 // with prompt and both refinements, and the public code's step tokens without them.
 // Usage: model_golden_dump <output folder>
 #include <cstdio>
-#include <deque>
 #include <limits>
 #include <random>
 #include <string>
@@ -14,37 +13,14 @@
 #include "odm/ad/ops/shape.hpp"
 #include "odm/io/checkpoint.hpp"
 #include "odm/model/odm_model.hpp"
+#include "support/golden_dump.hpp"
 #include "support/model_bodies.hpp"
 
 namespace {
 
 using namespace odm;
-using Mat = RowMatrix<double>;
-using U8 = Eigen::Array<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
-Mat random(Index r, Index c, std::mt19937_64& rng) {
-  std::normal_distribution<double> n;
-  Mat m(r, c);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
-  return m;
-}
-
-struct Dump {
-  std::deque<Mat> mats;
-  std::deque<U8> masks;
-  std::vector<io::TensorView> views;
-  void add(const std::string& name, Mat m) {
-    mats.push_back(std::move(m));
-    const Mat& x = mats.back();
-    views.push_back({name, io::Dtype::F64, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
-  }
-  template <class B>
-  void add_mask(const std::string& name, const B& m) {
-    masks.push_back(m.template cast<std::uint8_t>());
-    const U8& x = masks.back();
-    views.push_back({name, io::Dtype::U8, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
-  }
-};
+using test::Dump;
+constexpr auto random = test::random_normal;
 
 void dump_body(const std::string& dir, const std::string& tag, model::OdmModel<double>& model,
                const env::Morphology& body, Index B, Index T, std::mt19937_64& rng) {
@@ -85,10 +61,9 @@ void dump_body(const std::string& dir, const std::string& tag, model::OdmModel<d
   d.add_mask("obs_mask", body.obs_mask);
   d.add_mask("act_mask", body.act_mask);
   d.add_mask("valid", valid);
-  Mat tsd = ts.cast<double>();
+  test::DumpMatrix tsd = ts.cast<double>();
   d.add("timesteps", tsd);
-  for (auto& p : model.parameters_for(body.name))
-    d.add("grad." + p.name, Eigen::Map<Mat>(p.slot->grad, p.slot->rows, p.slot->cols));
+  d.add_grads(model.parameters_for(body.name));
   io::write_safetensors(dir + "/" + tag + "_" + body.name + "_io.safetensors", d.views,
                         {{"body", body.name}, {"batch", std::to_string(B)}, {"window", std::to_string(T)}});
 }

@@ -12,19 +12,14 @@
 
 #include "odm/io/checkpoint.hpp"
 #include "odm/nn/transformer.hpp"
+#include "support/golden_dump.hpp"
 
 namespace {
 
 using namespace odm;
-using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using BoolRows = Eigen::Array<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
-Mat random(Index r, Index c, std::mt19937_64& rng) {
-  std::normal_distribution<double> n;
-  Mat m(r, c);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
-  return m;
-}
+using BoolRows = test::DumpMask;
+using test::Dump;
+constexpr auto random = test::random_normal;
 
 // Non-trivial LayerNorm gains and biases, so their gradients are tested in general position.
 template <class Module>
@@ -34,27 +29,6 @@ void perturb_norms(Module& m, std::mt19937_64& rng) {
     if (p.name.find("ln") != std::string::npos)
       for (Index i = 0; i < p.size(); ++i) p.slot->value[i] += n(rng);
 }
-
-struct Dump {
-  std::vector<Mat> mats;  // owned storage for the views
-  std::vector<BoolRows> masks;
-  std::vector<io::TensorView> views;
-  void add(const std::string& name, Mat m) {
-    mats.push_back(std::move(m));
-    const Mat& x = mats.back();
-    views.push_back({name, io::Dtype::F64, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
-  }
-  void add_mask(const std::string& name, BoolRows m) {
-    masks.push_back(std::move(m));
-    const BoolRows& x = masks.back();
-    views.push_back({name, io::Dtype::U8, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
-  }
-  template <class Module>
-  void add_param_grads(Module& m) {
-    for (auto& p : nn::parameters<double>(m))
-      add("grad." + p.name, Eigen::Map<Mat>(p.slot->grad, p.slot->rows, p.slot->cols));
-  }
-};
 
 BoolRows padding(Index batch, Index len, std::vector<Index> valid) {
   BoolRows m(batch, len);
@@ -86,7 +60,7 @@ void dump_attention(const std::string& dir, std::mt19937_64& rng) {
   d.add("y", y.value());
   d.add("grad.x", x.grad());
   d.add("grad.memory", mem.grad());
-  d.add_param_grads(mha);
+  d.add_grads(nn::parameters<double>(mha));
   io::save_checkpoint<double>(dir + "/attention.safetensors", mha);
   io::write_safetensors(dir + "/attention_io.safetensors", d.views,
                         {{"batch", std::to_string(batch)}, {"heads", "2"}, {"causal", "0"}});
@@ -113,7 +87,7 @@ void dump_self(const std::string& dir, const std::string& name, Module& model, I
   if (keep) d.add_mask("key_mask", *keep);
   d.add("y", y.value());
   d.add("grad.x", x.grad());
-  d.add_param_grads(model);
+  d.add_grads(nn::parameters<double>(model));
   io::save_checkpoint<double>(dir + "/" + name + ".safetensors", model);
   io::write_safetensors(dir + "/" + name + "_io.safetensors", d.views,
                         {{"batch", std::to_string(batch)}, {"heads", "2"}, {"causal", causal ? "1" : "0"}});
