@@ -35,6 +35,24 @@ else()
   set(ODM_HAS_HDF5 OFF)
 endif()
 
+# odm::mpi: data-parallel training over MPI (include/odm/dist/mpi_communicator.hpp; Debian:
+# libopenmpi-dev). Optional: without it the core, the trainers and the tests build and run as
+# single processes, unchanged.
+option(ODM_WITH_MPI "Build odm::mpi (data-parallel training) when an MPI library is found" ON)
+if(ODM_WITH_MPI)
+  find_package(MPI COMPONENTS CXX)
+endif()
+if(ODM_WITH_MPI AND MPI_CXX_FOUND)
+  add_library(odm_mpi INTERFACE)
+  add_library(odm::mpi ALIAS odm_mpi)
+  set_target_properties(odm_mpi PROPERTIES EXPORT_NAME mpi)
+  target_link_libraries(odm_mpi INTERFACE odm MPI::MPI_CXX)
+  target_compile_definitions(odm_mpi INTERFACE ODM_WITH_MPI=1)
+  set(ODM_HAS_MPI ON)
+else()
+  set(ODM_HAS_MPI OFF)
+endif()
+
 if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR)
   set(ODM_IS_TOP_LEVEL ON)
 else()
@@ -98,6 +116,10 @@ set(ODM_INSTALL_BODY_DIR ${CMAKE_INSTALL_DATADIR}/odm/bodies)
 if(ODM_HAS_HDF5)  # a component of its own: find_package(odm COMPONENTS hdf5)
   install(TARGETS odm_hdf5 EXPORT odmHdf5Targets)
   install(EXPORT odmHdf5Targets NAMESPACE odm:: DESTINATION ${ODM_CMAKE_DIR})
+endif()
+if(ODM_HAS_MPI)  # find_package(odm COMPONENTS mpi)
+  install(TARGETS odm_mpi EXPORT odmMpiTargets)
+  install(EXPORT odmMpiTargets NAMESPACE odm:: DESTINATION ${ODM_CMAKE_DIR})
 endif()
 configure_package_config_file(cmake/odmConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/odmConfig.cmake INSTALL_DESTINATION ${ODM_CMAKE_DIR}

@@ -443,3 +443,19 @@ if(TARGET odm_hdf5)
   target_compile_definitions(data_hdf5_test PRIVATE
     ODM_H5PY_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/data/h5py_interop.py")
 endif()
+
+# Data-parallel training over MPI (odm::mpi, issue 20): 2 ranks on this machine under mpirun.
+if(TARGET odm_mpi)
+  find_program(ODM_MPIRUN mpirun)
+  add_executable(dist_ppo_test dist_ppo_test.cpp)
+  target_link_libraries(dist_ppo_test PRIVATE odm_mpi odm_warnings)
+  if(ODM_MPIRUN)
+    add_test(NAME dist.ppo_two_ranks_equal_one
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/mpirun.sh 2 $<TARGET_FILE:dist_ppo_test> equivalence)
+    set_tests_properties(dist.ppo_two_ranks_equal_one PROPERTIES
+      PASS_REGULAR_EXPRESSION "dist_ppo_test: equivalence ok" TIMEOUT 120 PROCESSORS 2)
+    add_test(NAME dist.ppo_faults_end_the_job
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/faults.sh $<TARGET_FILE:dist_ppo_test>)
+    set_tests_properties(dist.ppo_faults_end_the_job PROPERTIES TIMEOUT 180 PROCESSORS 2)
+  endif()
+endif()

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "odm/core/error.hpp"
+#include "odm/dist/communicator.hpp"
 #include "odm/env/morphology.hpp"
 #include "odm/io/state_stream.hpp"
 
@@ -42,6 +43,7 @@ class RunningMeanStd {
                        std::to_string(batch.cols()) + " columns, statistics have " +
                        std::to_string(dim()));
     const Index n = batch.rows();
+    if (comm_ != nullptr && comm_->size() > 1) return update_global(batch);
     if (n == 0) return;
     batch_mean_ = batch.colwise().mean().transpose();
     batch_var_.setZero();
@@ -49,6 +51,14 @@ class RunningMeanStd {
       batch_var_.array() += (batch.row(r).transpose() - batch_mean_).array().square();
     batch_var_ /= double(n);
     merge(batch_mean_, batch_var_, double(n));
+  }
+
+  // Data-parallel runs (docs/design/0064): every update then counts the batches of all ranks, so
+  // the replicas hold the same statistics as one process stepping every copy. Every rank must
+  // call update() in step; null (the default) is one process.
+  void set_communicator(dist::Communicator* comm) {
+    comm_ = comm;
+    sums_.setZero(dim() + 1);
   }
 
   State state() const { return {mean_, var_, count_}; }
@@ -84,6 +94,22 @@ class RunningMeanStd {
   }
 
  private:
+  // The global batch's mean (sums, then one division) and variance about it, in two collectives.
+  void update_global(const Eigen::Ref<const RowMatrix<double>>& batch) {
+    sums_[0] = double(batch.rows());
+    sums_.tail(dim()) = batch.colwise().sum().transpose();
+    comm_->sum(std::span<double>(sums_.data(), std::size_t(sums_.size())));
+    const double n = sums_[0];
+    if (n == 0) return;
+    batch_mean_ = sums_.tail(dim()) / n;
+    batch_var_.setZero();
+    for (Index r = 0; r < batch.rows(); ++r)
+      batch_var_.array() += (batch.row(r).transpose() - batch_mean_).array().square();
+    comm_->sum(std::span<double>(batch_var_.data(), std::size_t(dim())));
+    batch_var_ /= n;
+    merge(batch_mean_, batch_var_, n);
+  }
+
   void merge(const Eigen::VectorXd& bmean, const Eigen::VectorXd& bvar, double bcount) {
     const double total = count_ + bcount;
     // m2 = var_a n_a + var_b n_b + delta^2 n_a n_b / n, written in place to avoid temporaries.
@@ -97,6 +123,8 @@ class RunningMeanStd {
     count_ = total;
   }
 
+  dist::Communicator* comm_ = nullptr;
+  Eigen::VectorXd sums_;  // the count and the column sums, for update_global
   Eigen::VectorXd mean_, var_;
   double count_ = 0;
   Eigen::VectorXd batch_mean_, batch_var_;

@@ -73,6 +73,8 @@ class ScaleReward {
   void set_training(bool training) { training_ = training; }
   bool training() const { return training_; }
   const RunningMeanStd& statistics() const { return stats_; }
+  // Data-parallel runs: the statistics count every rank's copies (RunningMeanStd::set_communicator).
+  void set_communicator(dist::Communicator* comm) { stats_.set_communicator(comm); }
   RunningMeanStd::State state() const { return stats_.state(); }
   void load_state(const RunningMeanStd::State& s) { stats_.load_state(s); }
   double gamma() const { return gamma_; }

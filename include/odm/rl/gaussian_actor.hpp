@@ -72,11 +72,16 @@ class GaussianActor {
   // Fills actions (B x n_a) from the last forward and log pi(a | s) of each row.
   void sample(std::mt19937_64& rng, bool deterministic, Eigen::Ref<RowMatrix<S>> actions,
               std::span<double> log_probs) {
+    sample(rng, deterministic, actions, log_probs, 0, batch());
+  }
+  // Rows [begin, end) only, from this rng (data-parallel shards draw from their own streams).
+  void sample(std::mt19937_64& rng, bool deterministic, Eigen::Ref<RowMatrix<S>> actions,
+              std::span<double> log_probs, Index begin, Index end) {
     const auto mean = net_.heads.mean.value();
     const auto ls = net_.heads.log_std.value();
     const double half_log_2pi = 0.5 * std::log(2 * std::numbers::pi);
     normal_.reset();  // no cached draw: the actions are a function of the rng's state alone
-    for (Index i = 0; i < batch(); ++i) {
+    for (Index i = begin; i < end; ++i) {
       const Index li = ls.rows() == 1 ? 0 : i;
       double lp = 0;
       for (Index j = 0; j < action_size(); ++j) {

@@ -12,6 +12,13 @@
 //      advantages, forward the PPO loss, backward, clip the gradient norm, AdamW step, with the
 //      learning rate annealed if asked; stop the epochs early when approx_kl exceeds
 //      1.5 target_kl (SB3's rule).
+// Data parallel (docs/design/0064): given a dist::Communicator of R ranks, each rank steps its own
+// share of the copies (its env holds copies [rank N, (rank + 1) N) of the R N, and is reset with
+// those copies' seeds); config.shards splits the copies into equal blocks with their own RNG
+// streams, and each minibatch takes an equal share of every shard. Advantages are normalised over
+// the global minibatch, approx_kl and the losses are the global means, gradients are averaged in
+// one collective per step (dist::GradientAllreduce), and rank 0's parameters are broadcast at the
+// start, so the replicas stay equal and a run on R ranks equals one rank with the same shards.
 // A NaN or infinity in a parameter, an observation, a reward, an action, the loss or a gradient
 // raises odm::ValueError naming the iteration, where it was found and which parameter. A bad
 // loss or gradient is caught before its optimizer step, so no step is taken with it; a
@@ -34,6 +41,8 @@
 #include <string>
 #include <vector>
 
+#include "odm/dist/communicator.hpp"
+#include "odm/dist/gradient_allreduce.hpp"
 #include "odm/env/vector_environment_concept.hpp"
 #include "odm/io/state_stream.hpp"
 #include "odm/optim/adam.hpp"
@@ -53,14 +62,18 @@ class Ppo {
  public:
   using S = typename P::Scalar;
 
-  Ppo(Env& env, P& policy, PpoConfig config, std::uint64_t seed)
-      : env_(env), policy_(policy), config_(validated(std::move(config))), seed_(seed), rng_(seed),
+  Ppo(Env& env, P& policy, PpoConfig config, std::uint64_t seed,
+      dist::Communicator& comm = dist::single_process())
+      : env_(env), policy_(policy), config_(validated(std::move(config))), seed_(seed),
+        comm_(comm), local_shards_(local_shard_count(config_, comm)),
+        first_shard_(comm.rank() * local_shards_), first_copy_(Index(comm.rank()) * env.size()),
         actor_(policy, env.size()),
         buffer_(config_.steps_per_env, env.size(), env.morphology().flat_obs_size(),
                 env.morphology().flat_action_size(), context_length(policy)),
         params_(policy.parameters()),
         optimizer_(params_, {.lr = config_.lr, .eps = config_.adam_eps,
-                             .weight_decay = config_.weight_decay}) {
+                             .weight_decay = config_.weight_decay}),
+        gradients_(params_, comm) {
     const env::Morphology& m = env.morphology();
     if (m.flat_obs_size() != policy.morphology().flat_obs_size() ||
         m.flat_action_size() != policy.morphology().flat_action_size())
@@ -70,14 +83,24 @@ class Ppo {
                        " actions), the environment is '" + m.name + "' (" +
                        std::to_string(m.flat_obs_size()) + ", " +
                        std::to_string(m.flat_action_size()) + ")");
-    const Index samples = buffer_.samples();
-    if (config_.minibatch > samples)
+    const Index samples = buffer_.samples(), ranks = comm.size();
+    if (config_.minibatch > samples * ranks)
       throw ValueError("odm::rl::Ppo: minibatch " + std::to_string(config_.minibatch) +
-                       " exceeds the rollout's " + std::to_string(samples) + " samples");
-    full_ = std::make_unique<Minibatch>(policy_, m, config_.minibatch, config_.loss);
-    if (const Index rest = samples % config_.minibatch; rest > 0)
-      tail_ = std::make_unique<Minibatch>(policy_, m, rest, config_.loss);
-    order_.resize(std::size_t(samples));
+                       " exceeds the rollout's " + std::to_string(samples * ranks) + " samples");
+    if (env.size() % local_shards_ != 0)
+      throw ValueError("odm::rl::Ppo: " + std::to_string(env.size()) + " copies do not split into " +
+                       std::to_string(local_shards_) + " equal shards");
+    copies_per_shard_ = env.size() / local_shards_;
+    shard_samples_ = buffer_.steps() * copies_per_shard_;
+    shard_minibatch_ = config_.minibatch / config_.shards;
+    full_ = std::make_unique<Minibatch>(policy_, m, shard_minibatch_ * local_shards_, config_.loss);
+    if (const Index rest = shard_samples_ % shard_minibatch_; rest > 0)
+      tail_ = std::make_unique<Minibatch>(policy_, m, rest * local_shards_, config_.loss);
+    rngs_.assign(std::size_t(local_shards_), std::mt19937_64());
+    for (Index q = 0; q < local_shards_; ++q) rngs_[std::size_t(q)].seed(shard_seed(seed, first_shard_ + q));
+    orders_.assign(std::size_t(local_shards_), std::vector<Index>(std::size_t(shard_samples_)));
+    rows_.resize(std::size_t(shard_minibatch_ * local_shards_));
+    gradients_.broadcast_parameters();  // every replica starts from rank 0's parameters
     env_actions_.setZero(env.size(), m.flat_action_size());
     windows_ = std::make_unique<ObservationWindow<S>>(m, env.size(), buffer_.context());
     residuals_.setZero(samples);
@@ -96,7 +119,7 @@ class Ppo {
   }
   void plan(long total_timesteps) {
     if (total_timesteps < 1) throw ValueError("odm::rl::Ppo::plan: total_timesteps must be >= 1");
-    const long per = long(buffer_.samples());
+    const long per = long(buffer_.samples()) * comm_.size();  // every rank's steps count
     planned_iterations_ = (total_timesteps + per - 1) / per;
   }
 
@@ -106,7 +129,7 @@ class Ppo {
     if (config_.anneal_lr && planned_iterations_ <= 0)
       throw UsageError("odm::rl::Ppo: anneal_lr needs the run's length; call plan() or learn()");
     if (!started_) {
-      env_.reset(seed_);
+      env_.reset(seed_ + std::uint64_t(first_copy_));
       buffer_.restart_episodes();  // windows start empty
       start_time_ = Clock::now();
       started_ = true;
@@ -146,7 +169,8 @@ class Ppo {
     w.u64("ppo.timesteps", std::uint64_t(timesteps_));
     w.u64("ppo.n_updates", std::uint64_t(n_updates_));
     w.u64("ppo.episodes", std::uint64_t(recent_.episodes()));
-    w.engine("ppo.rng", rng_);
+    w.engine("ppo.rng", rngs_[0]);
+    for (std::size_t q = 1; q < rngs_.size(); ++q) w.engine("ppo.rng.shard" + std::to_string(first_shard_ + Index(q)), rngs_[q]);
     recent_.save(w);
     buffer_.save_history(w);
   }
@@ -161,7 +185,8 @@ class Ppo {
       resume_at(iteration, timesteps, n_updates);
     }
     recent_.set_episodes(long(r.count("ppo.episodes", std::int64_t(1) << 53)));
-    r.engine("ppo.rng", rng_);
+    r.engine("ppo.rng", rngs_[0]);
+    for (std::size_t q = 1; q < rngs_.size(); ++q) r.engine("ppo.rng.shard" + std::to_string(first_shard_ + Index(q)), rngs_[q]);
     recent_.load(r);
     buffer_.load_history(r);  // without the environment it is read and then dropped at the reset
     recent_.summarize(stats_);
@@ -185,7 +210,11 @@ class Ppo {
   const PpoConfig& config() const { return config_; }
   const RolloutBuffer<S>& buffer() const { return buffer_; }
   optim::AdamW<S>& optimizer() { return optimizer_; }
-  std::mt19937_64& rng() { return rng_; }
+  // The first local shard's stream (the only one unless config.shards > ranks).
+  std::mt19937_64& rng() { return rngs_[0]; }
+  dist::Communicator& communicator() const { return comm_; }
+  // Bytes each gradient collective carries (0 on one rank: nothing is sent).
+  std::size_t allreduce_bytes() const { return comm_.size() > 1 ? gradients_.bytes() : 0; }
 
  private:
   void set_counters(long iteration, long timesteps, long n_updates) {
@@ -199,6 +228,21 @@ class Ppo {
   static PpoConfig validated(PpoConfig c) {
     c.validate();
     return c;
+  }
+  static Index local_shard_count(const PpoConfig& c, const dist::Communicator& comm) {
+    if (c.shards % comm.size() != 0)
+      throw ValueError("odm::rl::Ppo: shards " + std::to_string(c.shards) + " do not split over " +
+                       std::to_string(comm.size()) + " ranks (shards must be a multiple of the rank count)");
+    return c.shards / comm.size();
+  }
+  // Shard 0 draws from the seed itself, so one shard is the plain trainer; others from their own
+  // well-separated streams.
+  static std::uint64_t shard_seed(std::uint64_t seed, Index shard) {
+    if (shard == 0) return seed;
+    std::seed_seq seq{std::uint32_t(seed), std::uint32_t(seed >> 32), std::uint32_t(shard), 0x5eedu};
+    std::uint64_t out[1];
+    seq.generate(reinterpret_cast<std::uint32_t*>(out), reinterpret_cast<std::uint32_t*>(out) + 2);
+    return out[0];
   }
 
   using Minibatch = PpoMinibatch<P>;
@@ -226,8 +270,10 @@ class Ppo {
       buffer_.store_observations(t, obs);
       buffer_.fill_step_windows(t, *windows_);
       actor_.forward(windows_->view());
-      actor_.sample(rng_, false, buffer_.actions_at(t),
-                    std::span<double>(buffer_.log_probs.row(t).data(), std::size_t(N)));
+      for (Index q = 0; q < local_shards_; ++q)
+        actor_.sample(rngs_[std::size_t(q)], false, buffer_.actions_at(t),
+                      std::span<double>(buffer_.log_probs.row(t).data(), std::size_t(N)),
+                      q * copies_per_shard_, (q + 1) * copies_per_shard_);
       buffer_.means_at(t) = actor_.mean();
       const auto ls = actor_.log_std();
       if (ls.rows() == 1)
@@ -256,12 +302,12 @@ class Ppo {
           buffer_.record_truncation(t, i, env_.final_observation(i).flat.transpose());
         if (terminated || truncated) {
           recent_.add(env_.episode(i));
-          finished_.push_back({timesteps_ + long((t + 1) * N), i, env_.episode(i).episode_return,
+          finished_.push_back({timesteps_ + long((t + 1) * N) * comm_.size(), first_copy_ + i, env_.episode(i).episode_return,
                                long(env_.episode(i).length)});
         }
       }
     }
-    timesteps_ += long(T * N);
+    timesteps_ += long(T * N) * comm_.size();  // the run's steps: every rank's
     // Bootstrap values: the observation after the last step, then every truncation, N at a time
     // (rows past `count` keep older windows, whose values are not read).
     for (Index i = 0; i < N; ++i)
@@ -291,30 +337,46 @@ class Ppo {
   void update() {
     const double lr = current_lr();
     optimizer_.set_lr(lr);
-    const Index samples = buffer_.samples();
+    const Index N = env_.size(), T = buffer_.steps();
     double pg = 0, vl = 0, ent = 0, kl = 0, akl = 0, cf = 0;
     long minibatches = 0;
     int epochs_run = 0;
     bool stop = false;
     for (int epoch = 0; epoch < config_.epochs && !stop; ++epoch) {
-      std::iota(order_.begin(), order_.end(), Index(0));
-      std::shuffle(order_.begin(), order_.end(), rng_);
+      for (Index q = 0; q < local_shards_; ++q) {  // the shard's samples, step-major, shuffled
+        std::vector<Index>& order = orders_[std::size_t(q)];
+        Index at = 0;
+        for (Index t = 0; t < T; ++t)
+          for (Index i = q * copies_per_shard_; i < (q + 1) * copies_per_shard_; ++i) order[std::size_t(at++)] = t * N + i;
+        std::shuffle(order.begin(), order.end(), rngs_[std::size_t(q)]);
+      }
       ++epochs_run;
       Index mb = 0;
-      for (Index begin = 0; begin < samples; begin += config_.minibatch, ++mb) {
-        Minibatch& L = samples - begin >= config_.minibatch ? *full_ : *tail_;
-        L.gather(policy_, buffer_, std::span<const Index>(order_).subspan(std::size_t(begin)),
-                 config_.normalize_advantage);
+      for (Index begin = 0; begin < shard_samples_; begin += shard_minibatch_, ++mb) {
+        const Index share = std::min(shard_minibatch_, shard_samples_ - begin);
+        Minibatch& L = share == shard_minibatch_ ? *full_ : *tail_;
+        for (Index q = 0; q < local_shards_; ++q)
+          std::copy_n(orders_[std::size_t(q)].begin() + std::ptrdiff_t(begin), share,
+                      rows_.begin() + std::ptrdiff_t(q * share));
+        L.gather(policy_, buffer_, std::span<const Index>(rows_), false);
+        if (config_.normalize_advantage) L.normalize_advantages(comm_, share * config_.shards);
         L.graph.forward();
         const PpoLoss<S>& loss = L.loss;
-        const double total = double(loss.total.value()(0, 0));
-        const double approx_kl = loss.approx_kl();
+        // The global minibatch's means: each rank's share is equal, so the mean of the ranks'.
+        double m[7] = {double(loss.total.value()(0, 0)), double(loss.surrogate.value()(0, 0)),
+                       double(loss.value_loss.value()(0, 0)), double(loss.entropy.value()(0, 0)),
+                       loss.kl.valid() ? double(loss.kl.value()(0, 0)) : 0.0, loss.approx_kl(),
+                       loss.clip_fraction(config_.loss.clip)};
+        if (comm_.size() > 1) {
+          comm_.sum(std::span<double>(m, 7));
+          for (double& v : m) v /= double(comm_.size());
+        }
+        const double total = m[0], approx_kl = m[5];
         if (!std::isfinite(total)) {
           std::ostringstream os;
           os << where() << ", epoch " << epoch + 1 << ", minibatch " << mb + 1
-             << ": the loss is " << total << " (surrogate " << loss.surrogate.value()(0, 0)
-             << ", value loss " << loss.value_loss.value()(0, 0) << ", entropy "
-             << loss.entropy.value()(0, 0) << ")";
+             << ": the loss is " << total << " (surrogate " << m[1] << ", value loss " << m[2]
+             << ", entropy " << m[3] << ")";
           throw ValueError(os.str());
         }
         if (config_.target_kl > 0 && approx_kl > 1.5 * config_.target_kl) {
@@ -322,6 +384,7 @@ class Ppo {
           break;
         }
         L.graph.backward(loss.total);
+        gradients_.average();  // one collective; nothing on one rank
         for (const auto& p : params_)
           if (!p.frozen() &&
               !Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->grad, p.size())
@@ -332,12 +395,12 @@ class Ppo {
         if (config_.max_grad_norm > 0) optim::clip_grad_norm(params_, config_.max_grad_norm);
         optimizer_.step();
         ++minibatches;
-        pg += -double(loss.surrogate.value()(0, 0));
-        vl += double(loss.value_loss.value()(0, 0));
-        ent += -double(loss.entropy.value()(0, 0));
-        if (loss.kl.valid()) kl += double(loss.kl.value()(0, 0));
+        pg += -m[1];
+        vl += m[2];
+        ent += -m[3];
+        kl += m[4];
         akl += approx_kl;
-        cf += loss.clip_fraction(config_.loss.clip);
+        cf += m[6];
         stats_.loss = total;
       }
     }
@@ -380,13 +443,18 @@ class Ppo {
   P& policy_;
   PpoConfig config_;
   std::uint64_t seed_;
-  std::mt19937_64 rng_;
+  dist::Communicator& comm_;
+  Index local_shards_, first_shard_, first_copy_;  // this rank's shards and first global copy
+  Index copies_per_shard_ = 0, shard_samples_ = 0, shard_minibatch_ = 0;
+  std::vector<std::mt19937_64> rngs_;             // one per local shard: actions and shuffling
   GaussianActor<P> actor_;
   RolloutBuffer<S> buffer_;
   std::vector<nn::NamedParam<S>> params_;
   optim::AdamW<S> optimizer_;
+  dist::GradientAllreduce<S> gradients_;
   std::unique_ptr<Minibatch> full_, tail_;
-  std::vector<Index> order_;
+  std::vector<std::vector<Index>> orders_;  // per local shard: its samples, shuffled each epoch
+  std::vector<Index> rows_;                 // one minibatch's rows: every shard's share
   RowMatrix<double> env_actions_;
   std::unique_ptr<ObservationWindow<S>> windows_;  // the N copies' windows for acting
   Eigen::VectorXd residuals_;

@@ -26,6 +26,11 @@ struct PpoConfig {
   double target_kl = 0.0;      // > 0: end the iteration's epochs once approx_kl > 1.5 target_kl
   double adam_eps = 1e-5;
   double weight_decay = 0.0;   // decoupled (AdamW)
+  // Data-parallel shards (docs/design/0064): the copies split into this many equal blocks, each
+  // with its own RNG stream for actions and shuffling; a minibatch takes an equal share from
+  // every shard. 1 is the plain trainer; a run over R ranks needs shards a multiple of R, and
+  // one rank with the same shards gives the same run.
+  int shards = 1;
   // Applied by whoever builds the environment (the vector env's normalisation wrappers), kept
   // here so a preset is complete. SB3 normalises nothing unless the environment is wrapped in
   // VecNormalize; rl-baselines3-zoo's MuJoCo entries ask for it (normalize: true), and so do the
@@ -71,6 +76,10 @@ struct PpoConfig {
     if (!(adam_eps > 0)) bad("adam_eps must be > 0");
     if (!(weight_decay >= 0)) bad("weight_decay must be >= 0");
     if (!(normalization_clip > 0)) bad("normalization_clip must be > 0");
+    if (shards < 1) bad("shards must be at least 1");
+    if (minibatch % shards != 0)
+      bad("minibatch " + std::to_string(minibatch) + " must be a multiple of shards " +
+          std::to_string(shards) + " (each shard gives an equal share)");
     loss.validate();
   }
 };

@@ -8,6 +8,7 @@
 #include <span>
 
 #include "odm/ad/graph.hpp"
+#include "odm/dist/communicator.hpp"
 #include "odm/rl/observation_window.hpp"
 #include "odm/rl/policy.hpp"
 #include "odm/rl/ppo_loss.hpp"
@@ -60,6 +61,23 @@ struct PpoMinibatch {
                 .matrix();
     }
     policy.set_observations(net, windows.view());
+  }
+
+  // Normalises the advantages over the global minibatch of global_rows samples, these rows and
+  // every other rank's (torch's unbiased std, as SB3): two small collectives, none on one rank,
+  // where it is gather()'s own normalisation bit for bit.
+  void normalize_advantages(dist::Communicator& comm, Index global_rows) {
+    if (global_rows <= 1) return;
+    auto adv = loss.advantages.value();
+    double sum = adv.template cast<double>().sum();
+    comm.sum(std::span<double>(&sum, 1));
+    const double mean = sum / double(global_rows);
+    double squares = (adv.template cast<double>().array() - mean).square().sum();
+    comm.sum(std::span<double>(&squares, 1));
+    const double var = squares / double(global_rows - 1);
+    adv = ((adv.template cast<double>().array() - mean) / (std::sqrt(var) + 1e-8))
+              .template cast<S>()
+              .matrix();
   }
 
   ad::Graph<S> graph;
