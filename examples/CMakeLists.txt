@@ -28,6 +28,10 @@ if(TARGET odm_mujoco)
   target_link_libraries(odm_trainer PRIVATE odm_mujoco)
   target_compile_definitions(odm_trainer PRIVATE ODM_EXAMPLES_MUJOCO)
 endif()
+# With odm::mpi, `mpirun -np N odm train ...` trains data-parallel (examples/trainer/job.hpp).
+if(TARGET odm_mpi)
+  target_link_libraries(odm_trainer PRIVATE odm_mpi)
+endif()
 # odm render: MuJoCo's renderer in an OSMesa (software OpenGL) context, headless. Optional: without
 # OSMesa the trainer builds and `odm render` says what it lacks (docs/design/0065).
 option(ODM_BUILD_RENDER "Build odm render when MuJoCo and OSMesa are found" ON)

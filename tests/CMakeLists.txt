@@ -457,5 +457,12 @@ if(TARGET odm_mpi)
     add_test(NAME dist.ppo_faults_end_the_job
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/faults.sh $<TARGET_FILE:dist_ppo_test>)
     set_tests_properties(dist.ppo_faults_end_the_job PROPERTIES TIMEOUT 180 PROCESSORS 2)
+    if(TARGET odm_trainer)
+      add_test(NAME dist.odm_train_two_ranks
+        COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/trainer.sh $<TARGET_FILE:odm_trainer>
+                ${CMAKE_CURRENT_BINARY_DIR}/dist_trainer_runs)
+      set_tests_properties(dist.odm_train_two_ranks PROPERTIES
+        PASS_REGULAR_EXPRESSION "dist trainer: ok" TIMEOUT 300 PROCESSORS 2)
+    endif()
   endif()
 endif()

@@ -226,6 +226,12 @@ inline std::vector<Setting> make_table() {
   add({"minibatch", {"batch_size"}, "ppo", "integer", "[1, 1e9]", "samples per gradient step (SB3's batch_size)",
        Scope::stored, [](S& s, const std::string& v) { s.ppo.minibatch = Index(to_whole(v, 1, 1e9)); },
        [](const S& s) { return std::to_string(s.ppo.minibatch); }, ""});
+  add({"shards", {}, "ppo", "integer", "[1, 4096]",
+       "data-parallel shards: equal blocks of the copies, each with its own random stream and an equal share of "
+       "every minibatch; mpirun -np N needs a multiple of N (there the default is N), one process with the same "
+       "shards gives the same run",
+       Scope::stored, [](S& s, const std::string& v) { s.ppo.shards = int(to_whole(v, 1, 4096)); },
+       [](const S& s) { return std::to_string(s.ppo.shards); }, ""});
   add({"epochs", {"n_epochs"}, "ppo", "integer", "[1, 1e6]", "passes over each rollout (SB3's n_epochs)",
        Scope::stored, [](S& s, const std::string& v) { s.ppo.epochs = int(to_whole(v, 1, 1e6)); },
        [](const S& s) { return std::to_string(s.ppo.epochs); }, ""});

@@ -14,6 +14,9 @@
 // include/odm/run: the run directory (locked, refused when it holds another run), the progress
 // log (SB3's columns plus eval/), per-episode logs, checkpoints with the whole run state (exact
 // resume, docs/design/0038), and the stop signal (SIGINT, SIGTERM and SIGHUP save and exit).
+// Under `mpirun -np N` (odm::mpi, docs/design/0064) each rank steps envs / N copies and PPO averages
+// gradients over the ranks; rank 0 alone writes the run directory, and a checkpoint holds every
+// rank's run state.
 #include <unistd.h>
 
 #include <cmath>
@@ -31,6 +34,7 @@
 #include "body_settings.hpp"
 #include "command_line.hpp"
 #include "eval_command.hpp"
+#include "job.hpp"
 #include "render_command.hpp"
 #include "odm/io/progress.hpp"
 #include "odm/io/svg_plot.hpp"
@@ -157,7 +161,12 @@ Resolved resolve_settings(const examples::TrainCommandLine& cl, const std::strin
   return r;
 }
 
-int train(int argc, char** argv) {
+int train(int argc, char** argv, examples::Job& job) {
+  dist::Communicator& comm = job.comm();
+  const int ranks = comm.size();
+  const bool root = comm.is_root();
+  if (!root && std::freopen("/dev/null", "w", stdout) == nullptr)  // rank 0 alone prints and writes
+    throw IoError("cannot silence rank " + std::to_string(comm.rank()) + "'s output");
   const examples::TrainCommandLine cl = examples::parse_train_command_line(argc, argv);
   if (cl.help) {
     std::fputs(examples::train_help(examples::known_bodies()).c_str(), stdout);
@@ -176,11 +185,23 @@ int train(int argc, char** argv) {
   Resolved resolved = resolve_settings(cl, body);
   examples::Settings& settings = resolved.settings;
 
+  if (ranks > 1 && !cl.given("shards") && settings.values().ppo.shards == 1) {
+    settings.values().ppo.shards = ranks;  // one shard per rank unless asked otherwise
+    settings.set_source("shards", "mpirun -np " + std::to_string(ranks));
+    settings.values().ppo.validate();
+  }
+
   std::optional<run::RunMetadata> resumed;
   if (!resume.empty()) {  // a resumed run is the same run: its checkpoint's settings hold
     if (const std::string why = io::unreadable_reason(resume); !why.empty())
       throw std::invalid_argument("--resume: " + why);
     resumed = run::RunMetadata::read(resume);
+    const long saved_ranks = resumed->has("odm.ranks") ? resumed->integer("odm.ranks", 1, 1 << 20) : 1;
+    if (saved_ranks != ranks)
+      throw std::invalid_argument("--resume: " + resume + " is a run of " + std::to_string(saved_ranks) +
+                                  " rank(s), this job has " + std::to_string(ranks) + "; resume it with " +
+                                  (saved_ranks == 1 ? std::string("one process (no mpirun)")
+                                                    : "mpirun -np " + std::to_string(saved_ranks)));
     if (resumed->text("odm.body") != body)
       throw std::invalid_argument("--resume: " + resume + " is a run of body '" +
                                   printable(resumed->text("odm.body")) + "', not '" + body + "'");
@@ -214,12 +235,23 @@ int train(int argc, char** argv) {
   const bool overwrite = cl.flag_switch("overwrite", false);
   const long inject_nan = std::stol(cl.flag("debug_inject_nan", "0"));  // tests the fault path
 
+  if (s.envs % ranks != 0)
+    throw std::invalid_argument("--envs " + std::to_string(s.envs) + " does not split over " +
+                                std::to_string(ranks) + " ranks (each rank steps envs / ranks copies)");
+
   return examples::with_body(body, [&]<class E>(const examples::Body<E>& b) -> int {
-    examples::NormalizedEnvs<E> envs(b, s.envs, int(s.threads), config.gamma, config.normalization_clip);
-    run::RunDirectory dir(out);  // after the body: a bad body fails before files appear
-    for (const auto& f : dir.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+    examples::NormalizedEnvs<E> envs(b, s.envs / ranks, int(s.threads), config.gamma, config.normalization_clip);
+    if (ranks > 1) envs.obs.set_communicator(&comm), envs.reward.set_communicator(&comm);
+    std::optional<run::RunDirectory> run_dir;  // after the body: a bad body fails before files appear
+    if (root) run_dir.emplace(out);
+    if (root)
+      for (const auto& f : run_dir->removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+    struct {
+      std::string out;
+      std::string file(const std::string& name) const { return (std::filesystem::path(out) / name).string(); }
+    } dir{out};
     const std::string ckpt = dir.file("checkpoint.safetensors");
-    if (!resumed && !overwrite)
+    if (root && !resumed && !overwrite)
       for (const char* f : {"checkpoint.safetensors", "progress.csv"})
         if (std::filesystem::exists(dir.file(f)))
           throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
@@ -229,34 +261,39 @@ int train(int argc, char** argv) {
     policy.reset(init);
 
     auto run = [&](auto& venv) -> int {
-      rl::Ppo ppo(venv, policy, config, std::uint64_t(s.seed));
+      rl::Ppo ppo(venv, policy, config, std::uint64_t(s.seed), comm);
       run::ProgressLog<Row> log(dir.file("progress.csv"), row_columns());
       run::ProgressLog<EpisodeRow> episodes(dir.file("episodes.csv"), episode_columns("copy"));
       run::ProgressLog<EpisodeRow> evaluations(dir.file("evaluations.csv"), episode_columns("episode"));
-      auto save = [&](const std::string& path) {
+      auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
+        const std::vector<std::string> states = comm.gather(run::save_run_state(ppo, venv));
+        if (!root) return;
         io::Metadata meta = run_metadata(ppo, envs, body, s, resolved.label);
-        if (std::string state = run::save_run_state(ppo, venv); !state.empty())
-          meta.emplace(run::kRunStateKey, std::move(state));
+        for (int r = 0; r < ranks; ++r)
+          if (!states[std::size_t(r)].empty()) meta.emplace(run::run_state_key(r), states[std::size_t(r)]);
+        if (ranks > 1) meta.emplace("odm.ranks", std::to_string(ranks));
         io::save_checkpoint<float>(path, policy, ppo.optimizer(), meta);
       };
       if (resumed) {
         io::load_checkpoint<float>(resume, policy, ppo.optimizer());
         envs.obs.load_state(resumed->normaliser("odm.obs_norm", envs.raw.morphology().flat_obs_size()));
         envs.reward.load_state(resumed->normaliser("odm.reward_norm", 1));
-        const bool exact = run::restore_run_state(*resumed, ppo, venv);
+        const bool exact = run::restore_run_state(*resumed, ppo, venv, run::run_state_key(comm.rank()));
         if (!exact) {  // an older checkpoint: counters only, episodes in flight start again
           ppo.resume_at(resumed->integer("odm.iteration", 0, run::kMaxCount),
                         resumed->integer("odm.timesteps", 0, run::kMaxCount),
                         resumed->integer("odm.n_updates", 0, run::kMaxCount));
           resumed->engine("odm.rng", ppo.rng());
         }
-        log.resume(double(ppo.iteration()));
-        episodes.resume(double(ppo.iteration()));
-        evaluations.resume(double(ppo.iteration()));
+        if (root) {
+          log.resume(double(ppo.iteration()));
+          episodes.resume(double(ppo.iteration()));
+          evaluations.resume(double(ppo.iteration()));
+        }
         std::printf("resumed %s at step %ld (%s)\n", resume.c_str(), ppo.timesteps(),
                     exact ? "run state restored: continues exactly"
                           : "no run state in it: environments restart, not bit-exact");
-      } else {
+      } else if (root) {
         log.start();
         episodes.start();
         evaluations.start();
@@ -267,10 +304,13 @@ int train(int argc, char** argv) {
       const long last = first + iterations * per;  // the first iteration boundary at or past --steps
       std::printf("odm train: body %s, %ld copies, preset '%s', seed %ld -> %s\n", body.c_str(), s.envs,
                   resolved.label.c_str(), s.seed, out.c_str());
+      if (ranks > 1)
+        std::printf("data parallel: %d ranks x %ld copies, %d shards, %zu bytes per gradient collective\n", ranks,
+                    s.envs / ranks, config.shards, ppo.allreduce_bytes());
       for (const auto& n : resolved.notes) std::printf("%s\n", n.c_str());
       const std::string provenance = settings.provenance_text();
       std::printf("%s", provenance.c_str());
-      io::write_file_atomically(dir.file("settings.txt"), provenance);
+      if (root) io::write_file_atomically(dir.file("settings.txt"), provenance);
       std::printf("budget: --steps %ld -> %ld steps: %ld iterations of %ld (%ld copies x %ld steps)%s\n",
                   s.steps, last, iterations, per, s.envs, long(config.steps_per_env),
                   first > 0 ? (", from step " + std::to_string(first)).c_str() : "");
@@ -308,27 +348,30 @@ int train(int argc, char** argv) {
       try {
         ppo.learn(s.steps, [&](const rl::IterationStats& st) {
           Row row{st};
-          for (const auto& e : ppo.finished_episodes())
-            episodes.append({st.iteration, e.timesteps, long(e.copy), e.episode_return, e.length});
+          if (root)  // rank 0's copies (the others' episodes are not gathered)
+            for (const auto& e : ppo.finished_episodes())
+              episodes.append({st.iteration, e.timesteps, long(e.copy), e.episode_return, e.length});
           // On schedule and at the run's end; not at a stop (a resumed run must log as an
           // uninterrupted one does).
           const bool final = st.total_timesteps >= s.steps;
           if (evaluating && (st.total_timesteps >= next_eval || final)) {
-            const rl::EvaluationResult r = evaluate(st.iteration, st.total_timesteps);
-            row.eval_return = r.mean_return, row.eval_length = r.mean_length;
-            next_eval = (st.total_timesteps / s.eval_every + 1) * s.eval_every;
-            if (r.mean_return > best) {
-              best = r.mean_return;
-              save(dir.file("best.safetensors"));
+            double better = 0;  // rank 0 evaluates; every rank joins the save
+            if (root) {
+              const rl::EvaluationResult r = evaluate(st.iteration, st.total_timesteps);
+              row.eval_return = r.mean_return, row.eval_length = r.mean_length;
+              if (r.mean_return > best) best = r.mean_return, better = 1;
             }
+            comm.broadcast(std::span<double>(&better, 1), 0);
+            next_eval = (st.total_timesteps / s.eval_every + 1) * s.eval_every;
+            if (better > 0) save(dir.file("best.safetensors"));
           }
           progress.update(st.total_timesteps - first,
                           {{"ep_rew_mean", st.ep_rew_mean}, {"ep_len", st.ep_len_mean},
                            {"eval", row.eval_return}});
-          log.append(row);
+          if (root) log.append(row);
           rollout_seconds += st.rollout_seconds, update_seconds += st.update_seconds;
           if (st.total_timesteps >= next_checkpoint) {
-            log.sync();
+            if (root) log.sync();
             save(ckpt);
             if (s.keep_checkpoints)
               save(dir.file("checkpoint-" + std::to_string(st.total_timesteps) + ".safetensors"));
@@ -340,9 +383,12 @@ int train(int argc, char** argv) {
                                  "iteration %ld\n", p.name.c_str(), st.iteration);
             p.slot->value[0] = std::numeric_limits<float>::quiet_NaN();
           }
-          return !stop.requested();
+          double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all
+          comm.sum(std::span<double>(&stopping, 1));
+          return stopping == 0;
         });
         save(ckpt);
+        if (!root) return 0;
         // The learning curves: training return (stochastic, last 100 episodes) and evaluation.
         const auto at = log.column("time/total_timesteps"), ret = log.column("rollout/ep_rew_mean");
         const auto ev = log.column("eval/mean_reward");
@@ -360,8 +406,10 @@ int train(int argc, char** argv) {
         if (!ex.empty()) plot.add("evaluation (deterministic, " + std::to_string(s.eval_episodes) + " episodes)", ex, ey);
         plot.save(dir.file("learning_curve.svg"));
       } catch (const std::exception& e) {  // a fault: the last good checkpoint stays as it was
-        std::fprintf(stderr, "odm train: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
-                     std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+        const std::string why = std::string("odm train: stopped: ") + e.what() + "\nthe last good checkpoint is " +
+                                (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
+        if (ranks > 1) comm.abort(why);  // the other ranks may wait in a collective: end them all
+        std::fprintf(stderr, "%s\n", why.c_str());
         return 1;
       }
       if (stop.requested()) std::printf("stopped by %s: ", stop.name());
@@ -394,16 +442,20 @@ int main(int argc, char** argv) {
                 "  render  pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n");
     return command.empty() ? 2 : 0;
   }
+  std::optional<examples::Job> job;
   try {
-    if (command == "train") return train(argc - 1, argv + 1);
+    job.emplace(argc, argv);
+    if (command == "train") return train(argc - 1, argv + 1, *job);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
     if (command == "render") return examples::render(argc - 1, argv + 1);
     std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval, render)\n", printable(command).c_str());
     return 2;
   } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1
+    if (job && job->ranks() > 1) job->comm().abort("odm " + command + ": " + e.what());
     std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());
     return 1;
   } catch (const std::exception& e) {  // the input is wrong: status 2
+    if (job && job->ranks() > 1) job->comm().abort("odm " + command + ": " + e.what());
     std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());
     return 2;
   }

@@ -6,6 +6,8 @@ set -euo pipefail
 n="$1"; shift
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export OMPI_MCA_rmaps_base_oversubscribe=1
+# Waiting ranks yield the core (more ranks than cores, or a busy machine).
+export OMPI_MCA_mpi_yield_when_idle=1
 # One machine: start the ranks directly (no ssh/rsh agent needed, which a CI container may lack).
 export OMPI_MCA_plm=isolated
 # Shared memory and loopback TCP only: a CI container may have no other network.

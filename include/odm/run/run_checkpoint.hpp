@@ -132,6 +132,10 @@ inline io::Metadata normaliser_entries(const std::string& prefix, const env::Run
 }
 
 inline constexpr const char* kRunStateKey = "odm.run_state";
+// Rank r's run state in a data-parallel run's checkpoint (rank 0's is kRunStateKey).
+inline std::string run_state_key(int rank) {
+  return rank == 0 ? std::string(kRunStateKey) : std::string(kRunStateKey) + ".rank" + std::to_string(rank);
+}
 
 // The run state for an exact resume: the trainer's own state, then every environment copy's
 // (docs/design/0038). Empty where the vector environment cannot be snapshot.
@@ -149,11 +153,13 @@ std::string save_run_state(const Trainer& trainer, const Venv& venv) {
 
 // Restores what save_run_state() wrote; false when there is none to restore (an older checkpoint,
 // or an environment without snapshots), and the caller resumes approximately.
+// `key`: where the state is (a data-parallel run keeps rank r's under run_state_key(r)).
 template <RunStateful Trainer, class Venv>
-bool restore_run_state(const RunMetadata& m, Trainer& trainer, Venv& venv) {
+bool restore_run_state(const RunMetadata& m, Trainer& trainer, Venv& venv,
+                       const std::string& key = kRunStateKey) {
   if constexpr (env::SnapshottableVector<Venv>) {
-    if (!m.has(kRunStateKey)) return false;
-    auto r = io::StateReader::from_text(m.text(kRunStateKey), m.source() + ": " + kRunStateKey);
+    if (!m.has(key)) return false;
+    auto r = io::StateReader::from_text(m.text(key), m.source() + ": " + key);
     trainer.load_state(r, /*environment_restored=*/true);
     venv.load_snapshot(r);
     r.finish();
