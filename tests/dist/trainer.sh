@@ -4,7 +4,9 @@
 #      the same global batch (4 copies, minibatch 64, normalisation on);
 #   2. stopped at half the budget and resumed under mpirun -np 2, it ends bit-equal to the
 #      uninterrupted 2-rank run (checkpoint and progress rows, evaluations included);
-#   3. resuming it on one process is refused, naming the rank counts.
+#   3. resuming it on one process is refused, naming the rank counts;
+#   4. SIGUSR1 to mpirun (which forwards it to every rank) stops the job at an iteration's end
+#      with a checkpoint (exit 138); resumed, it ends bit-equal to an uninterrupted 2-rank run.
 # Usage: tests/dist/trainer.sh <odm> <work folder>
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -35,4 +37,19 @@ rc=$?
 set -e
 [ "$rc" -eq 2 ] || { echo "resume on one process: exit $rc, want 2"; exit 1; }
 grep -q "is a run of 2 rank(s), this job has 1; resume it with mpirun -np 2" <<<"$msg" || { echo "$msg"; exit 1; }
+
+"${mpi[@]}" train "${common[@]}" --steps 32768 --out "$work/usr1" > "$work/usr1.log" 2>&1 &
+job=$!
+for _ in $(seq 600); do  # until two iterations are logged (at most 60 s)
+  [ "$(wc -l < "$work/usr1/progress.csv" 2>/dev/null || echo 0)" -ge 3 ] && break
+  sleep 0.1
+done
+kill -USR1 "$job"
+set +e; wait "$job"; rc=$?; set -e
+[ "$rc" -eq 138 ] || { echo "SIGUSR1: exit $rc, want 138"; tail -5 "$work/usr1.log"; exit 1; }
+grep -q "stopped by SIGUSR1" "$work/usr1.log"
+"${mpi[@]}" train "${common[@]}" --steps 32768 --out "$work/usr1" --resume "$work/usr1/checkpoint.safetensors" > "$work/usr1b.log"
+"${mpi[@]}" train "${common[@]}" --steps 32768 --out "$work/usr1full" > "$work/usr1full.log"
+cmp "$work/usr1/checkpoint.safetensors" "$work/usr1full/checkpoint.safetensors"
+echo "SIGUSR1 to mpirun: stopped with a checkpoint (exit 138), resumed bit-equal"
 echo "dist trainer: ok"

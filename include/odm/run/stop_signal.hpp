@@ -1,11 +1,14 @@
-// StopSignal: SIGINT, SIGTERM and SIGHUP ask a run to stop at its next safe point (an iteration's
-// end, where it saves a checkpoint); a second signal ends the process at once.
+// StopSignal: SIGINT, SIGTERM, SIGHUP and SIGUSR1 ask a run to stop at its next safe point (an
+// iteration's end, where it saves a checkpoint); a second signal ends the process at once.
 //
 //   run::StopSignal stop;                       // installs the handlers; the destructor restores them
 //   while (... && !stop.requested()) iterate();
 //   if (stop.requested()) save_checkpoint(), std::printf("stopped by %s\n", stop.name());
 //
 // Ctrl-C, `kill`, a closed terminal and a batch scheduler's SIGTERM all get the same orderly stop.
+// SIGUSR1 is for MPI jobs: Open MPI's mpirun forwards it to every rank, while its own SIGINT and
+// SIGTERM kill the ranks after a short grace (docs/scaling.md); a scheduler can send it ahead of a
+// job's end (Slurm: --signal=USR1@120).
 // A signal the process inherited as ignored (nohup's SIGHUP, a shell's background SIGINT) stays
 // ignored, as POSIX programs are expected to keep it. The second signal exits with 128 + signal,
 // the shell's convention, after writing one line with async-signal-safe write().
@@ -43,15 +46,15 @@ class StopSignal {
 
   bool requested() const { return signal_number().load() != 0; }
   int signal() const { return signal_number().load(); }
-  // "SIGINT", "SIGTERM", "SIGHUP", or "" when none arrived.
+  // "SIGINT", "SIGTERM", "SIGHUP", "SIGUSR1", or "" when none arrived.
   const char* name() const { return signal_name(signal()); }
 
   // The process-wide flag, for a test that wants to simulate a signal.
   static void request(int sig) { signal_number().store(sig); }
 
  private:
-  static constexpr int kCount = 3;
-  static constexpr int kSignals[kCount] = {SIGINT, SIGTERM, SIGHUP};
+  static constexpr int kCount = 4;
+  static constexpr int kSignals[kCount] = {SIGINT, SIGTERM, SIGHUP, SIGUSR1};
 
   static std::atomic<int>& signal_number() {
     static std::atomic<int> n{0};
@@ -62,6 +65,7 @@ class StopSignal {
       case SIGINT: return "SIGINT";
       case SIGTERM: return "SIGTERM";
       case SIGHUP: return "SIGHUP";
+      case SIGUSR1: return "SIGUSR1";
       default: return "";
     }
   }
