@@ -124,6 +124,22 @@ int equivalence(dist::Communicator& comm) {
               kIterations, dp, dn, run.ppo.timesteps(), reference.ppo.timesteps(), run.ppo.allreduce_bytes(), dm);
   if (!(dp < 1e-9) || !(dn < 1e-9) || !(dm < 1e-9)) return fail(comm, "the 2-rank run differs from the 1-rank run");
   if (run.ppo.timesteps() != reference.ppo.timesteps()) return fail(comm, "timesteps differ");
+  // The logs are the whole job's: every rank's episodes, in one process's order.
+  const auto& a = run.ppo.stats();
+  const auto& b = reference.ppo.stats();
+  std::printf("dist_ppo_test: episodes %ld and %ld, ep_rew_mean %.12g and %.12g, last rollout's episodes %zu and %zu\n",
+              a.episodes, b.episodes, a.ep_rew_mean, b.ep_rew_mean, run.ppo.finished_episodes().size(),
+              reference.ppo.finished_episodes().size());
+  if (a.episodes != b.episodes || !(std::abs(a.ep_rew_mean - b.ep_rew_mean) <= 1e-9 * std::abs(b.ep_rew_mean)))
+    return fail(comm, "the episode statistics differ");
+  if (run.ppo.finished_episodes().size() != reference.ppo.finished_episodes().size())
+    return fail(comm, "the finished episodes differ");
+  for (std::size_t k = 0; k < reference.ppo.finished_episodes().size(); ++k) {
+    const auto& x = run.ppo.finished_episodes()[k];
+    const auto& y = reference.ppo.finished_episodes()[k];
+    if (x.copy != y.copy || x.timesteps != y.timesteps || x.length != y.length)
+      return fail(comm, "finished episode " + std::to_string(k) + " differs (copy, step or length)");
+  }
   if (run.ppo.stats().epochs_run != reference.ppo.stats().epochs_run) return fail(comm, "epochs differ");
   // A different shard count is a different run: the check above is not vacuous.
   rl::PpoConfig c1 = config();

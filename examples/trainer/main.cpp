@@ -348,7 +348,7 @@ int train(int argc, char** argv, examples::Job& job) {
       try {
         ppo.learn(s.steps, [&](const rl::IterationStats& st) {
           Row row{st};
-          if (root)  // rank 0's copies (the others' episodes are not gathered)
+          if (root)  // every rank's episodes (Ppo gathers them)
             for (const auto& e : ppo.finished_episodes())
               episodes.append({st.iteration, e.timesteps, long(e.copy), e.episode_return, e.length});
           // On schedule and at the run's end; not at a stop (a resumed run must log as an

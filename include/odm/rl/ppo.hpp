@@ -301,7 +301,7 @@ class Ppo {
         else if (truncated)
           buffer_.record_truncation(t, i, env_.final_observation(i).flat.transpose());
         if (terminated || truncated) {
-          recent_.add(env_.episode(i));
+          if (comm_.size() == 1) recent_.add(env_.episode(i));  // else: every rank's, in order, below
           finished_.push_back({timesteps_ + long((t + 1) * N) * comm_.size(), first_copy_ + i, env_.episode(i).episode_return,
                                long(env_.episode(i).length)});
         }
@@ -325,7 +325,40 @@ class Ppo {
         !buffer_.values.allFinite())
       throw ValueError(where() + ": the value head returned a NaN or infinity");
     buffer_.compute_advantages(config_.gamma, config_.lambda);
+    if (comm_.size() > 1) gather_episodes();
     recent_.summarize(stats_);
+  }
+
+  // Every rank's finished episodes on every rank, in the order one process would have met them
+  // (by step, then by global copy), so the episode statistics and logs are the whole job's. Two
+  // sums: the counts, then each rank's rows at its offset in a buffer that only grows.
+  void gather_episodes() {
+    const int R = comm_.size(), me = comm_.rank();
+    counts_.assign(std::size_t(R), 0.0);
+    counts_[std::size_t(me)] = double(finished_.size());
+    comm_.sum(std::span<double>(counts_));
+    std::size_t total = 0, offset = 0;
+    for (int r = 0; r < R; ++r) {
+      if (r == me) offset = total;
+      total += std::size_t(counts_[std::size_t(r)]);
+    }
+    if (episode_rows_.size() < 4 * total) episode_rows_.resize(4 * total);
+    std::fill_n(episode_rows_.begin(), 4 * total, 0.0);
+    for (std::size_t k = 0; k < finished_.size(); ++k) {
+      double* row = episode_rows_.data() + 4 * (offset + k);
+      row[0] = double(finished_[k].timesteps), row[1] = double(finished_[k].copy);
+      row[2] = finished_[k].episode_return, row[3] = double(finished_[k].length);
+    }
+    comm_.sum(std::span<double>(episode_rows_.data(), 4 * total));
+    finished_.clear();
+    for (std::size_t k = 0; k < total; ++k) {
+      const double* row = episode_rows_.data() + 4 * k;
+      finished_.push_back({long(row[0]), Index(row[1]), row[2], long(row[3])});
+    }
+    std::sort(finished_.begin(), finished_.end(), [](const FinishedEpisode& a, const FinishedEpisode& b) {
+      return a.timesteps != b.timesteps ? a.timesteps < b.timesteps : a.copy < b.copy;
+    });
+    for (const FinishedEpisode& e : finished_) recent_.add({e.episode_return, Index(e.length)});
   }
 
   static Index first_bad_row(const RowMatrix<double>& m) {
@@ -455,6 +488,7 @@ class Ppo {
   std::unique_ptr<Minibatch> full_, tail_;
   std::vector<std::vector<Index>> orders_;  // per local shard: its samples, shuffled each epoch
   std::vector<Index> rows_;                 // one minibatch's rows: every shard's share
+  std::vector<double> counts_, episode_rows_;  // gather_episodes()' buffers
   RowMatrix<double> env_actions_;
   std::unique_ptr<ObservationWindow<S>> windows_;  // the N copies' windows for acting
   Eigen::VectorXd residuals_;
