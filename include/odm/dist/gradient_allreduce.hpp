@@ -8,6 +8,8 @@
 // so the replicas' optimizer steps stay identical. broadcast_parameters() gives every rank rank
 // 0's values (the start of a run). Packing copies each gradient once (memory speed), which buys
 // one collective per step without changing how parameters own their storage (docs/design/0064).
+// `extra` values ride along in the same collective (a trainer's losses, say): written through
+// extra() before average(), they come back summed over the ranks (not averaged).
 #pragma once
 
 #include <cstdint>
@@ -22,14 +24,16 @@ namespace odm::dist {
 template <class S>
 class GradientAllreduce {
  public:
-  GradientAllreduce(std::vector<nn::NamedParam<S>> params, Communicator& comm)
+  GradientAllreduce(std::vector<nn::NamedParam<S>> params, Communicator& comm, std::size_t extra = 0)
       : params_(std::move(params)), comm_(comm) {
     std::size_t n = params_.size();  // the touched flags
     for (const auto& p : params_) n += std::size_t(p.size());
-    buffer_.assign(n, S(0));
+    gradient_values_ = n;
+    buffer_.assign(n + extra, S(0));
   }
 
   std::size_t values() const { return buffer_.size(); }
+  std::span<S> extra() { return std::span<S>(buffer_).subspan(gradient_values_); }
   std::size_t bytes() const { return buffer_.size() * sizeof(S); }
   Communicator& communicator() const { return comm_; }
 
@@ -48,7 +52,7 @@ class GradientAllreduce {
         std::fill(buffer_.begin() + std::ptrdiff_t(at), buffer_.begin() + std::ptrdiff_t(at + n), S(0));
       at += n;
     }
-    comm_.sum(std::span<S>(buffer_));
+    comm_.sum(std::span<S>(buffer_));  // the extra values too
     const S scale = S(1) / S(comm_.size());
     at = 0;
     for (const auto& p : params_) {
@@ -71,6 +75,7 @@ class GradientAllreduce {
  private:
   std::vector<nn::NamedParam<S>> params_;
   Communicator& comm_;
+  std::size_t gradient_values_ = 0;
   std::vector<S> buffer_;
 };
 

@@ -73,7 +73,7 @@ class Ppo {
         params_(policy.parameters()),
         optimizer_(params_, {.lr = config_.lr, .eps = config_.adam_eps,
                              .weight_decay = config_.weight_decay}),
-        gradients_(params_, comm) {
+        gradients_(params_, comm, kLossValues) {
     const env::Morphology& m = env.morphology();
     if (m.flat_obs_size() != policy.morphology().flat_obs_size() ||
         m.flat_action_size() != policy.morphology().flat_action_size())
@@ -224,6 +224,9 @@ class Ppo {
     timesteps_ = timesteps_at_start_ = timesteps;
     n_updates_ = n_updates;
   }
+
+  // total, surrogate, value loss, entropy, KL penalty, approx-KL, clip fraction
+  static constexpr int kLossValues = 7;
 
   static PpoConfig validated(PpoConfig c) {
     c.validate();
@@ -395,14 +398,20 @@ class Ppo {
         if (config_.normalize_advantage) L.normalize_advantages(comm_, share * config_.shards);
         L.graph.forward();
         const PpoLoss<S>& loss = L.loss;
-        // The global minibatch's means: each rank's share is equal, so the mean of the ranks'.
-        double m[7] = {double(loss.total.value()(0, 0)), double(loss.surrogate.value()(0, 0)),
-                       double(loss.value_loss.value()(0, 0)), double(loss.entropy.value()(0, 0)),
-                       loss.kl.valid() ? double(loss.kl.value()(0, 0)) : 0.0, loss.approx_kl(),
-                       loss.clip_fraction(config_.loss.clip)};
-        if (comm_.size() > 1) {
-          comm_.sum(std::span<double>(m, 7));
-          for (double& v : m) v /= double(comm_.size());
+        double m[kLossValues] = {double(loss.total.value()(0, 0)), double(loss.surrogate.value()(0, 0)),
+                                 double(loss.value_loss.value()(0, 0)), double(loss.entropy.value()(0, 0)),
+                                 loss.kl.valid() ? double(loss.kl.value()(0, 0)) : 0.0, loss.approx_kl(),
+                                 loss.clip_fraction(config_.loss.clip)};
+        const bool parallel = comm_.size() > 1;
+        if (parallel) {
+          // The global minibatch's means: each rank's share is equal, so the mean of the ranks'.
+          // They travel with the gradient in its one collective, so the backward comes first;
+          // a minibatch the KL stop then refuses is computed and not applied (SB3 applies none).
+          L.graph.backward(loss.total);
+          const std::span<S> extra = gradients_.extra();
+          for (int k = 0; k < kLossValues; ++k) extra[std::size_t(k)] = S(m[k]);
+          gradients_.average();
+          for (int k = 0; k < kLossValues; ++k) m[k] = double(extra[std::size_t(k)]) / double(comm_.size());
         }
         const double total = m[0], approx_kl = m[5];
         if (!std::isfinite(total)) {
@@ -416,8 +425,7 @@ class Ppo {
           stop = true;  // SB3: this minibatch is not applied
           break;
         }
-        L.graph.backward(loss.total);
-        gradients_.average();  // one collective; nothing on one rank
+        if (!parallel) L.graph.backward(loss.total);
         for (const auto& p : params_)
           if (!p.frozen() &&
               !Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->grad, p.size())

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <span>
+#include <vector>
 
 #include "odm/ad/graph.hpp"
 #include "odm/dist/communicator.hpp"
@@ -64,16 +65,32 @@ struct PpoMinibatch {
   }
 
   // Normalises the advantages over the global minibatch of global_rows samples, these rows and
-  // every other rank's (torch's unbiased std, as SB3): two small collectives, none on one rank,
-  // where it is gather()'s own normalisation bit for bit.
+  // every other rank's (torch's unbiased std, as SB3). One process: gather()'s own formula, bit
+  // for bit. Several: one collective of every rank's (count, mean, squared deviations), combined
+  // in rank order (Chan et al.'s pairwise update), the same on every rank.
   void normalize_advantages(dist::Communicator& comm, Index global_rows) {
     if (global_rows <= 1) return;
     auto adv = loss.advantages.value();
-    double sum = adv.template cast<double>().sum();
-    comm.sum(std::span<double>(&sum, 1));
-    const double mean = sum / double(global_rows);
-    double squares = (adv.template cast<double>().array() - mean).square().sum();
-    comm.sum(std::span<double>(&squares, 1));
+    double mean = 0, squares = 0;
+    if (comm.size() == 1) {
+      mean = adv.template cast<double>().mean();
+      squares = (adv.template cast<double>().array() - mean).square().sum();
+    } else {
+      const std::size_t R = std::size_t(comm.size()), me = std::size_t(comm.rank());
+      moments_.assign(3 * R, 0.0);
+      const double local_mean = adv.template cast<double>().mean();
+      moments_[3 * me] = double(adv.size());
+      moments_[3 * me + 1] = local_mean;
+      moments_[3 * me + 2] = (adv.template cast<double>().array() - local_mean).square().sum();
+      comm.sum(std::span<double>(moments_));
+      double n = 0;
+      for (std::size_t r = 0; r < R; ++r) n += moments_[3 * r], mean += moments_[3 * r] * moments_[3 * r + 1];
+      mean /= n;
+      for (std::size_t r = 0; r < R; ++r) {
+        const double d = moments_[3 * r + 1] - mean;
+        squares += moments_[3 * r + 2] + moments_[3 * r] * d * d;
+      }
+    }
     const double var = squares / double(global_rows - 1);
     adv = ((adv.template cast<double>().array() - mean) / (std::sqrt(var) + 1e-8))
               .template cast<S>()
@@ -84,6 +101,9 @@ struct PpoMinibatch {
   typename P::Network net;
   PpoLoss<S> loss;
   ObservationWindow<S> windows;
+
+ private:
+  std::vector<double> moments_;  // normalize_advantages' collective (several ranks)
 };
 
 }  // namespace odm::rl
