@@ -20,6 +20,7 @@
 #include "odm/core/eigen.hpp"
 #include "odm/core/error.hpp"
 #include "odm/data/dataset.hpp"
+#include "odm/io/state_stream.hpp"
 
 namespace odm::data {
 
@@ -126,6 +127,17 @@ class WindowSampler {
 
   const WindowBatch& batch() const { return batch_; }
   const WindowSamplerConfig& config() const { return cfg_; }
+
+  // The draw position, for a run that must resume bit for bit (the batches after load_state are
+  // the ones the saved sampler would have drawn next), and a restart of the stream (a fixed
+  // validation set drawn the same way every time).
+  void save_state(io::StateWriter& w, std::string_view name = "window_sampler") const {
+    w.engine(name, rng_);
+  }
+  void load_state(io::StateReader& r, std::string_view name = "window_sampler") {
+    r.engine(name, rng_);
+  }
+  void reseed(std::uint64_t seed) { rng_.seed(seed); }
 
  private:
   struct Source {
