@@ -442,3 +442,8 @@ if(TARGET odm_hdf5)
   target_compile_definitions(data_hdf5_test PRIVATE
     ODM_H5PY_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/data/h5py_interop.py")
 endif()
+
+# Pretraining (issue 15): the loss, the trainer (curriculum, freezing, resume, refusals).
+odm_test(pretrain_loss_test)
+odm_test(pretrain_trainer_test)
+target_link_libraries(pretrain_trainer_test PRIVATE Threads::Threads)
