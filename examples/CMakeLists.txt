@@ -13,9 +13,14 @@ add_subdirectory(mujoco)
 
 # odm: the example trainer (train / eval subcommands) on the pure C++ bodies. The target is
 # odm_trainer because `odm` is the library; the program is called odm.
-add_executable(odm_trainer trainer/main.cpp)
+add_executable(odm_trainer trainer/main.cpp trainer/pretrain_command.cpp)
 set_target_properties(odm_trainer PROPERTIES OUTPUT_NAME odm)
 target_link_libraries(odm_trainer PRIVATE odm::odm odm_warnings Threads::Threads)
+# odm pretrain reads dataset files through odm::hdf5 when it is built.
+if(TARGET odm_hdf5)
+  target_link_libraries(odm_trainer PRIVATE odm_hdf5)
+  target_compile_definitions(odm_trainer PRIVATE ODM_EXAMPLES_HDF5)
+endif()
 # The per-body settings files go beside the binary (settings/), where it looks for them
 # (examples/trainer/body_settings.hpp): no source path is compiled in.
 file(GLOB ODM_BODY_SETTINGS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/trainer/settings/*.cfg)

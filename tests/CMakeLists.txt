@@ -447,3 +447,14 @@ endif()
 odm_test(pretrain_loss_test)
 odm_test(pretrain_trainer_test)
 target_link_libraries(pretrain_trainer_test PRIVATE Threads::Threads)
+if(TARGET odm_hdf5)
+  add_executable(pretrain_fixture_datasets pretrain_fixture_datasets.cpp)
+  target_link_libraries(pretrain_fixture_datasets PRIVATE odm_hdf5 odm_warnings)
+  # odm pretrain end to end on those datasets: a tiny curriculum, Ctrl-C and --resume equal to an
+  # uninterrupted run, a NaN stops the run keeping the last good checkpoint, bad input refused,
+  # and odm eval of the pretrained checkpoint.
+  add_test(NAME trainer.pretrain_end_to_end
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/pretrain_end_to_end.sh $<TARGET_FILE:odm_trainer>
+            $<TARGET_FILE:pretrain_fixture_datasets>)
+  set_tests_properties(trainer.pretrain_end_to_end PROPERTIES TIMEOUT 300)
+endif()

@@ -9,6 +9,7 @@
 #include "../common/bodies.hpp"
 #include "../common/cli.hpp"
 #include "../common/settings.hpp"
+#include "pretrain_command.hpp"
 #include "odm/rl/evaluate.hpp"
 #include "odm/rl/gaussian_actor.hpp"
 #include "odm/rl/mlp_actor_critic.hpp"
@@ -98,6 +99,10 @@ inline int evaluate(int argc, char** argv) {
   const bool stochastic = cli.on("stochastic", "sample actions instead of taking the mean");
   const bool json = cli.on("json", "print one JSON object with every episode");
   if (!cli.finish()) return 0;
+  if (algo == "ppo" && !checkpoint.empty() && is_pretrain_checkpoint(checkpoint)) {  // wo finetune
+    if (stochastic) throw std::invalid_argument("--stochastic: a pretrained model is evaluated deterministically");
+    return evaluate_pretrained(checkpoint, body, episodes, seed, copies, json);
+  }
   rl::EvaluationResult r;
   play(algo, checkpoint, body, copies, 2, [&](const auto&, auto&, auto& env, auto& agent) {
     r = rl::evaluate(env, agent, episodes, std::uint64_t(seed), algo != "random" && !stochastic);

@@ -31,6 +31,7 @@
 #include "body_settings.hpp"
 #include "command_line.hpp"
 #include "eval_command.hpp"
+#include "pretrain_command.hpp"
 #include "render_command.hpp"
 #include "odm/io/progress.hpp"
 #include "odm/io/svg_plot.hpp"
@@ -390,6 +391,7 @@ int main(int argc, char** argv) {
     std::printf("odm: train and evaluate policies on odm's bodies\n\n"
                 "usage: odm <command> [--flag value ...]\n"
                 "  train   train with PPO (odm train --help)\n"
+                "  pretrain  pretrain an ODM model on pioneers' datasets (odm pretrain --help)\n"
                 "  eval    evaluate a checkpoint or the Random baseline (odm eval --help)\n"
                 "  render  pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n");
     return command.empty() ? 2 : 0;
@@ -397,8 +399,9 @@ int main(int argc, char** argv) {
   try {
     if (command == "train") return train(argc - 1, argv + 1);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
+    if (command == "pretrain") return examples::pretrain(argc - 1, argv + 1);
     if (command == "render") return examples::render(argc - 1, argv + 1);
-    std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval, render)\n", printable(command).c_str());
+    std::fprintf(stderr, "odm: unknown command '%s' (known: train, pretrain, eval, render)\n", printable(command).c_str());
     return 2;
   } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1
     std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());

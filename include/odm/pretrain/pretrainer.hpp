@@ -67,6 +67,10 @@ struct PretrainerConfig {
   OptimizerSettings optim;
   std::uint64_t seed = 0;
   Index validation_batches = 4;  // batches of held-out windows per dataset and validation
+  // Timesteps as acting gives them (rl::OdmActorCritic counts from the window's first real step,
+  // having no episode step count; docs/design/0046), so the pretrained policy sees at acting
+  // time the embedding rows it learned; false: the step within the episode (the paper's).
+  bool timesteps_from_window = true;
 };
 
 struct StepResult {
@@ -362,9 +366,12 @@ class Pretrainer {
     for (Index b = 0; b < B; ++b) {
       prev.row(b * T).setZero();
       for (Index h = 1; h < T; ++h) prev.row(b * T + h) = bg.actions.row(b * T + h - 1);
+      Index since_start = 0;
       for (Index h = 0; h < T; ++h) {
         bg.valid(b, h) = wb.mask(b, h);
-        bg.timesteps(b, h) = Index(wb.timesteps(b, h));
+        bg.timesteps(b, h) = !wb.mask(b, h)                  ? 0
+                             : config_.timesteps_from_window ? since_start++
+                                                             : Index(wb.timesteps(b, h));
       }
     }
     model_->set_inputs(bg.net, {bg.observations, bg.exteroception, bg.previous_actions, bg.valid, bg.timesteps});
