@@ -4,6 +4,8 @@
 // and by uniform random actions ("random"), in D4RL files with odm's body metadata.
 // Usage: pretrain_fixture_datasets <folder> [episodes]
 #include <cstdio>
+#include <exception>
+#include <filesystem>
 #include <random>
 #include <string>
 
@@ -70,12 +72,18 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string dir = argv[1];
+  try {
   const Index episodes = argc == 3 ? Index(std::stol(argv[2])) : 40;
+  std::filesystem::create_directories(dir);
   for (Index links : {2, 3})
     for (bool expert : {true, false}) {
       const std::string path = dir + "/reacher" + std::to_string(links) + "-" + (expert ? "expert" : "random") + ".hdf5";
       data::write_d4rl(path, roll_out(links, expert, episodes, std::uint64_t(links * 10 + (expert ? 1 : 2))));
       std::printf("wrote %s\n", path.c_str());
     }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "pretrain_fixture_datasets: %s\n", e.what());
+    return 1;
+  }
   return 0;
 }
