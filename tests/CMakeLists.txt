@@ -449,6 +449,7 @@ odm_test(pretrain_trainer_test)
 target_link_libraries(pretrain_trainer_test PRIVATE Threads::Threads)
 if(TARGET odm_hdf5)
   add_executable(pretrain_fixture_datasets pretrain_fixture_datasets.cpp)
+  target_include_directories(pretrain_fixture_datasets PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(pretrain_fixture_datasets PRIVATE odm_hdf5 odm_warnings)
   # odm pretrain end to end on those datasets: a tiny curriculum, Ctrl-C and --resume equal to an
   # uninterrupted run, a NaN stops the run keeping the last good checkpoint, bad input refused,

@@ -2,7 +2,10 @@
 // and for trying it before real pioneers exist: planar reachers with 2 and 3 links, each rolled
 // out by a fixed linear-tanh policy ("expert": deterministic, so imitation has a known answer)
 // and by uniform random actions ("random"), in D4RL files with odm's body metadata.
-// Usage: pretrain_fixture_datasets <folder> [episodes]
+// With --shapes it writes instead the benchmark bodies' shapes (tests/support/model_bodies.hpp:
+// hopper K 3 n 2 m 1 x 5, Unimal 12 limbs x 52 features, 2 slots) with the known-answer data of
+// tests/support/pretrain_fixtures.hpp, for timing `odm pretrain` (benchmarks/compare_pretrain.py).
+// Usage: pretrain_fixture_datasets <folder> [episodes] [--shapes]
 #include <cstdio>
 #include <exception>
 #include <filesystem>
@@ -12,6 +15,8 @@
 #include "odm/data/d4rl_file.hpp"
 #include "odm/env/planar_reacher.hpp"
 #include "odm/env/time_limit.hpp"
+#include "support/model_bodies.hpp"
+#include "support/pretrain_fixtures.hpp"
 
 namespace {
 using namespace odm;
@@ -67,14 +72,23 @@ data::Dataset roll_out(Index links, bool expert, Index episodes, std::uint64_t s
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || argc > 3) {
-    std::fprintf(stderr, "usage: %s <folder> [episodes]\n", argv[0]);
+  const bool shapes = argc == 4 && std::string(argv[3]) == "--shapes";
+  if (argc < 2 || argc > 4 || (argc == 4 && !shapes)) {
+    std::fprintf(stderr, "usage: %s <folder> [episodes] [--shapes]\n", argv[0]);
     return 2;
   }
   const std::string dir = argv[1];
   try {
   const Index episodes = argc == 3 ? Index(std::stol(argv[2])) : 40;
   std::filesystem::create_directories(dir);
+  if (shapes) {
+    for (const env::Morphology& body : {test::hopper_like(), test::unimal_like("unimal", 12)}) {
+      const std::string path = dir + "/" + body.name + "-like.hdf5";
+      data::write_d4rl(path, test::synthetic_dataset(body, episodes, 100, 0.0, 5, "known-answer linear system"));
+      std::printf("wrote %s\n", path.c_str());
+    }
+    return 0;
+  }
   for (Index links : {2, 3})
     for (bool expert : {true, false}) {
       const std::string path = dir + "/reacher" + std::to_string(links) + "-" + (expert ? "expert" : "random") + ".hdf5";

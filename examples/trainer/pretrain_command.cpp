@@ -320,7 +320,7 @@ int pretrain(int argc, char** argv) {
   };
   run::StopSignal stop;
   const long first = trainer.batches_done();
-  io::Progress progress(std::max((total - first) * B, 1L), "pretrain", 1.0);
+  io::Progress progress(std::max((total - first) * B, 1L), "pretrain", 1.0, stdout, "samples");
   const long every_ckpt = ((s.checkpoint_every + s.log_every - 1) / s.log_every) * s.log_every;
   long next_ckpt = (first / every_ckpt + 1) * every_ckpt;
   Row acc;

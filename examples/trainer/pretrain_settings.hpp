@@ -41,7 +41,7 @@ struct PretrainSettings {
   std::string model_preset = "small";
   model::ModelConfig model;
   long batch = 32;
-  double lr = 1e-3, min_lr = 1e-4, weight_decay = 0.01, clip = 1.0, eta_i = 1.0, eta_p = 0.1;
+  double lr = 3e-4, min_lr = 3e-5, weight_decay = 0.01, clip = 1.0, eta_i = 1.0, eta_p = 0.1;
   std::string schedule = "cosine";
   long warmup = 200;
   long seed = 0, rotate_every = 50;

@@ -40,6 +40,13 @@ head -1 "$dir/full/progress.csv" | grep -q '^batch,samples,stage,lr,loss,imitati
   { echo "progress.csv header"; head -2 "$dir/full/progress.csv"; exit 1; }
 grep -q 'stroke-dasharray\|start of reacher2' "$dir/full/pretraining.svg" || { echo "no stage boundary in the plot"; exit 1; }
 
+# The ablations run: mixed datasets, no prompt, no prediction, the public code's layout.
+"$odm" pretrain --config "$dir/tiny.cfg" --out "$dir/ablations" --no-curriculum --no-prompt --no-prediction \
+  --layout step_tokens --budget-scale 0.25 > "$dir/ablations.log" 2>&1 || { cat "$dir/ablations.log"; exit 1; }
+grep -q "step_tokens layout, prompt off), 4 datasets, 1 stages (mixed: no curriculum)" "$dir/ablations.log" ||
+  { cat "$dir/ablations.log"; exit 1; }
+grep -q "^eta_p = 0$" "$dir/ablations/settings.cfg" || { echo "--no-prediction did not set eta_p = 0"; exit 1; }
+
 # Ctrl-C (simulated after batch 23: the run finishes its row at 25, saves and stops) and --resume.
 status=0
 "$odm" pretrain --config "$dir/tiny.cfg" --out "$dir/cut" --debug-stop-after 23 > "$dir/cut.log" 2>&1 || status=$?

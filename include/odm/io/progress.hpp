@@ -21,8 +21,10 @@ class Progress {
  public:
   using Clock = std::chrono::steady_clock;
 
-  Progress(long total, std::string label, double every_seconds = 1.0, std::FILE* out = stdout)
-      : total_(total), label_(std::move(label)), every_(every_seconds), out_(out),
+  // unit names what `done` counts in the rate ("steps/s", "samples/s").
+  Progress(long total, std::string label, double every_seconds = 1.0, std::FILE* out = stdout,
+           std::string unit = "steps")
+      : total_(total), label_(std::move(label)), unit_(std::move(unit)), every_(every_seconds), out_(out),
         start_(Clock::now()), last_(start_), in_place_(::isatty(::fileno(out)) == 1) {}
   ~Progress() {
     if (in_place_ && open_line_) std::fputc('\n', out_);  // leave the cursor on a fresh line
@@ -45,7 +47,7 @@ class Progress {
       line += buf;
     }
     const double left = rate > 0 ? double(total_ - done) / rate : 0.0;
-    std::snprintf(buf, sizeof buf, "  | %.0f steps/s  elapsed %s  ETA %s", rate,
+    std::snprintf(buf, sizeof buf, "  | %.0f %s/s  elapsed %s  ETA %s", rate, unit_.c_str(),
                   clock_string(elapsed).c_str(), clock_string(left).c_str());
     line += buf;
     if (in_place_) {
@@ -77,7 +79,7 @@ class Progress {
     return std::chrono::duration<double>(b - a).count();
   }
   long total_;
-  std::string label_;
+  std::string label_, unit_;
   double every_;
   std::FILE* out_;
   Clock::time_point start_, last_;
