@@ -10,14 +10,15 @@
 # DATA_DIR holds <body>-<level>.hdf5 (D4RL layout with odm's body metadata), body one of hopper,
 # halfcheetah, walker2d, ant, unimal-<name> (every Unimal file joins one stage), level one of
 # expert, medium-expert, medium, medium-replay, random. BUDGET_PER_STAGE: samples (default 200000).
-# Environment: ODM (default build/release/examples/odm), SEEDS (default "0 1 2"), THREADS (2).
+# Environment: ODM (default build/release/examples/odm), SEEDS (default "0 1 2"), THREADS (1: on this
+# shared 2-core machine 2 kernel threads ran 2.8x slower than 1, docs/pretraining.md).
 set -euo pipefail
 data="$(cd "$1" && pwd)"
 out="${2:-runs/pretrain-results}"
 budget="${3:-200000}"
 odm="${ODM:-build/release/examples/odm}"
 seeds="${SEEDS:-0 1 2}"
-threads="${THREADS:-2}"
+threads="${THREADS:-1}"
 mkdir -p "$out"
 
 # The config: one stage per body family found, in any order (the curriculum sorts them).
