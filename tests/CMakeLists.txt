@@ -467,3 +467,26 @@ if(TARGET odm_mpi)
     endif()
   endif()
 endif()
+
+# Pretraining (issue 15): the loss, the trainer (curriculum, freezing, resume, refusals).
+odm_test(pretrain_loss_test)
+odm_test(pretrain_trainer_test)
+target_link_libraries(pretrain_trainer_test PRIVATE Threads::Threads)
+if(TARGET odm_hdf5)
+  add_executable(pretrain_fixture_datasets pretrain_fixture_datasets.cpp)
+  target_include_directories(pretrain_fixture_datasets PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(pretrain_fixture_datasets PRIVATE odm_hdf5 odm_warnings)
+  # odm pretrain end to end on those datasets: a tiny curriculum, Ctrl-C and --resume equal to an
+  # uninterrupted run, a NaN stops the run keeping the last good checkpoint, bad input refused,
+  # and odm eval of the pretrained checkpoint.
+  add_test(NAME trainer.pretrain_end_to_end
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/pretrain_end_to_end.sh $<TARGET_FILE:odm_trainer>
+            $<TARGET_FILE:pretrain_fixture_datasets>)
+  set_tests_properties(trainer.pretrain_end_to_end PROPERTIES TIMEOUT 300)
+endif()
+add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
+target_include_directories(pretrain_loss_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(pretrain_loss_golden_dump PRIVATE odm::odm odm_warnings)
+add_test(NAME torch.pretrain_loss
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_pretrain_loss.sh $<TARGET_FILE:pretrain_loss_golden_dump>)
+set_tests_properties(torch.pretrain_loss PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
