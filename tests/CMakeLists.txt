@@ -129,7 +129,7 @@ odm_compile_fail(environment_ environment_concept.cpp
 
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
-  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test
+  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test mujoco_worlds_test
                mujoco_gym_constants_test mujoco_mjcf_fuzz_test)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
       odm_test(${name})

@@ -1,6 +1,7 @@
 // MujocoEnv: one copy of a MuJoCo body and task behind odm::env::Environment.
 //
-// It shares the read-only mjModel and owns one mjData. step() validates the action, applies it for
+// It shares the read-only mjModel (or, for a task whose world changes per episode, owns a private
+// copy: Task::rewrites_model) and owns one mjData. step() validates the action, applies it for
 // the task's frame skip, and watches MuJoCo's bad-qpos/qvel/qacc warning counters around every
 // mj_step: MuJoCo 2.2.2 resets a diverged simulation silently, so a rise in a counter (or a
 // non-finite state afterwards) ends the episode as terminated with `diverged` set; so does a full
@@ -39,6 +40,13 @@ class MujocoEnv {
       : model_(std::move(model)), task_(std::move(task)) {
     install_handlers();
     if (!model_ || !task_) throw ValueError("odm::mujoco::MujocoEnv: null model or task");
+    if (task_->rewrites_model()) {
+      // This copy's world changes per episode: a private model, so copies never share it.
+      mjModel* own = mj_copyModel(nullptr, model_.get());
+      if (!own) throw ValueError("odm::mujoco::MujocoEnv: mj_copyModel failed");
+      model_ = detail::own(own);
+      task_->attach_model(own);
+    }
     data_.reset(mj_makeData(model_.get()));
     if (!data_) throw ValueError("odm::mujoco::MujocoEnv: mj_makeData failed");
     morphology_ = task_->morphology(model_.get());

@@ -27,6 +27,11 @@ class Task {
   virtual Index max_steps() const = 0;
   // True when obs or reward read cfrc_ext (contact forces): the env then runs mj_rnePostConstraint.
   virtual bool needs_contact_forces() const { return false; }
+  // True when the task rewrites parts of the model every episode (terrain heights, obstacle
+  // boxes): the environment then gives its copy a private model, handed over once by
+  // attach_model() before morphology(); reset() and load_state() may write into it.
+  virtual bool rewrites_model() const { return false; }
+  virtual void attach_model(mjModel*) {}
   // Called once, by the environment's constructor; the task may keep what it needs (body ids).
   virtual env::Morphology morphology(const mjModel* m) = 0;
   // Sets the initial qpos/qvel (d holds the model's reset state); the env then calls mj_forward.

@@ -21,16 +21,21 @@
 
 #include <mujoco/mujoco.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
 #include <limits>
 #include <string>
 #include <vector>
 
+#include "odm_mujoco/height_map.hpp"
+#include "odm_mujoco/height_patch.hpp"
 #include "odm_mujoco/mjcf_text.hpp"
 #include "odm_mujoco/mujoco_env.hpp"
+#include "odm_mujoco/world_config.hpp"
 
 namespace odm::mujoco {
 
@@ -67,8 +72,9 @@ constexpr const char* kTorsoCameras =
 // The floor, then the two fixed cameras: ft.yaml's ENV.MODULES runs Agent (cameras inserted at
 // index 1) before Floor (floor.py: the floor inserted at index 1, ahead of them). Its material
 // "grid" is visual only and left out, so a file without that material loads too.
-constexpr const char* kWorldFloorAndCameras =
-    "<geom name=\"floor/0\" pos=\"0 0 0\" type=\"box\" size=\"100 100 1\"/>"
+constexpr const char* kFlatFloor =
+    "<geom name=\"floor/0\" pos=\"0 0 0\" type=\"box\" size=\"100 100 1\"/>";
+constexpr const char* kWorldCameras =
     "<camera name=\"patrol_view\" pos=\"0 -8 5\" xyaxes=\"1 0 0 0 1 2\" mode=\"fixed\" "
     "fovy=\"50\"/>"
     "<camera name=\"tune_camera\" pos=\"6 0 6\" xyaxes=\"0 1 0 -0.7 0 0.75\" mode=\"fixed\"/>";
@@ -76,7 +82,75 @@ constexpr const char* kWorldFloorAndCameras =
 
 // The Unimal file's text rewritten as MetaMorph rewrites it (see the top of this file). Values
 // the rewrite reads or replaces are parsed strictly: a bad one is named with its allowed range.
-inline std::string metamorph_unimal_xml(std::string x, const std::string& source) {
+// The world's geometry as MJCF: the floor (flat), the height field "floor/0" over the corridor
+// (vt), or a flat corridor floor with the obstacle boxes (obstacles), then the boundary walls.
+// Heights, positions and sizes that change per episode are written into the model at reset
+// (UnimalTask::build_world); here the boxes are parked out of reach, 100 m below the floor.
+struct WorldXml {
+  std::string asset;  // into <asset>
+  std::string world;  // into <worldbody>
+};
+
+namespace detail {
+inline std::string xml_numbers(std::initializer_list<double> v) {
+  std::string out;
+  for (double d : v) {
+    char buf[32];
+    out += (out.empty() ? "" : " ") + std::string(buf, std::to_chars(buf, buf + sizeof buf, d).ptr);
+  }
+  return out;
+}
+inline std::string box(const std::string& name, std::initializer_list<double> pos,
+                       std::initializer_list<double> size) {
+  return "<geom name=\"" + name + "\" type=\"box\" pos=\"" + xml_numbers(pos) + "\" size=\"" +
+         xml_numbers(size) + "\"/>";
+}
+// The four walls around the corridor x in [xa, xb], y in [-w, w] (terrain.py
+// create_boundary_walls: 1 m thick, z from -1 to 3).
+inline std::string walls(double xa, double xb, double w) {
+  const double t = kWallHalfThickness, zc = (kWallTop - 1) / 2, hz = (kWallTop + 1) / 2;
+  return box("boundary/front", {xb + t, 0, zc}, {t, w + 2 * t, hz}) +
+         box("boundary/back", {xa - t, 0, zc}, {t, w + 2 * t, hz}) +
+         box("boundary/left", {(xa + xb) / 2, w + t, zc}, {(xb - xa) / 2, t, hz}) +
+         box("boundary/right", {(xa + xb) / 2, -(w + t), zc}, {(xb - xa) / 2, t, hz});
+}
+}  // namespace detail
+
+// The height field's elevation scale: the highest a VT feature can reach.
+inline double vt_elevation(const VtConfig& c) {
+  return kGroundHeight + std::max({c.bump_height.hi, (c.step_count / 2 - 1) * c.step_height,
+                                   c.rugged_clip.hi, 0.1});
+}
+constexpr int kVtHfieldBase = 1;  // m of solid under the height field's lowest point
+
+inline WorldXml world_xml(const WorldConfig& w) {
+  using detail::box;
+  using detail::xml_numbers;
+  if (w.kind == WorldKind::flat) return {"", metamorph::kFlatFloor};
+  if (w.kind == WorldKind::vt) {
+    const VtConfig& c = w.vt;
+    HeightMap map;
+    size_vt_map(c, map);
+    const double xa = -c.start_flat, xb = c.length - c.start_flat;
+    return {"<hfield name=\"terrain\" nrow=\"" + std::to_string(map.rows) + "\" ncol=\"" +
+                std::to_string(map.cols) + "\" size=\"" +
+                xml_numbers({c.length / 2, c.half_width, vt_elevation(c), double(kVtHfieldBase)}) +
+                "\"/>",
+            "<geom name=\"floor/0\" type=\"hfield\" hfield=\"terrain\" pos=\"" +
+                xml_numbers({(xa + xb) / 2, 0, 0}) + "\"/>" + detail::walls(xa, xb, c.half_width)};
+  }
+  const ObstacleConfig& c = w.obstacles;
+  const double xa = -c.start_flat, xb = c.length - c.start_flat;
+  std::string world = box("floor/0", {(xa + xb) / 2, 0, 0}, {c.length / 2, c.half_width, 1}) +
+                      detail::walls(xa, xb, c.half_width);
+  for (int i = 0; i < c.count; ++i)
+    world += box("obstacle/" + std::to_string(i), {0, 0, -100}, {0.5, 0.5, 0.5});
+  return {"", world};
+}
+
+inline std::string metamorph_unimal_xml(std::string x, const std::string& source,
+                                        const WorldConfig& world_config = {}) {
+  const WorldXml wx = world_xml(world_config);
   namespace m = mjcf;
   const std::string where = source;
   auto es = m::scan(x, where);
@@ -162,33 +236,51 @@ inline std::string metamorph_unimal_xml(std::string x, const std::string& source
   rescan();
   // The floor and world cameras after the world's first element (its light), as floor.py and
   // agent.py insert them at index 1 of MetaMorph's template.
+  const std::string floor_and_cameras = wx.world + metamorph::kWorldCameras;
   const int first = m::first_child(es, w);
   if (first >= 0 && es[std::size_t(first)].name != "body") {
-    x.insert(es[std::size_t(first)].close_end, metamorph::kWorldFloorAndCameras);
+    x.insert(es[std::size_t(first)].close_end, floor_and_cameras);
   } else {
-    m::insert_first(x, es[std::size_t(w)], metamorph::kWorldFloorAndCameras);
+    m::insert_first(x, es[std::size_t(w)], floor_and_cameras);
+  }
+  if (!wx.asset.empty()) {
+    rescan();
+    if (const int a = m::child(es, 0, "asset"); a >= 0) {
+      m::insert_first(x, es[std::size_t(a)], wx.asset);
+    } else {
+      m::insert_first(x, es[0], "<asset>" + wx.asset + "</asset>");
+    }
   }
   return x;
 }
 
-inline ModelPtr load_unimal_model_from_string(const std::string& xml, const std::string& name) {
-  return load_model_from_string(metamorph_unimal_xml(xml, name), name);
+inline ModelPtr load_unimal_model_from_string(const std::string& xml, const std::string& name,
+                                              const WorldConfig& world = {}) {
+  world.validate();
+  return load_model_from_string(metamorph_unimal_xml(xml, name, world), name);
 }
 
-inline ModelPtr load_unimal_model(const std::filesystem::path& file) {
+inline ModelPtr load_unimal_model(const std::filesystem::path& file,
+                                  const WorldConfig& world = {}) {
   install_handlers();
   if (!std::filesystem::is_regular_file(file))
     throw ValueError("odm::mujoco: cannot load unimal '" + file.string() + "': no such file");
-  return load_unimal_model_from_string(read_text_file(file), file.string());
+  return load_unimal_model_from_string(read_text_file(file), file.string(), world);
 }
 
 class UnimalTask : public Task {
  public:
-  explicit UnimalTask(std::string name, int frame_skip = 4, Index max_steps = 1000)
-      : name_(std::move(name)), frame_skip_(frame_skip), max_steps_(max_steps) {}
+  explicit UnimalTask(std::string name, WorldConfig world = {}, int frame_skip = 4,
+                      Index max_steps = 1000)
+      : name_(std::move(name)), world_(std::move(world)), frame_skip_(frame_skip),
+        max_steps_(max_steps) {
+    world_.validate();
+  }
 
   int frame_skip() const override { return frame_skip_; }
   Index max_steps() const override { return max_steps_; }
+  bool rewrites_model() const override { return world_.kind != WorldKind::flat; }
+  void attach_model(mjModel* m) override { own_model_ = m; }
 
   env::Morphology morphology(const mjModel* m) override {
     auto fail = [&](const std::string& what) {
@@ -221,7 +313,7 @@ class UnimalTask : public Task {
     mo.joints = kUnimalMaxLimbs;
     mo.obs_per_joint = kUnimalFeatures;
     mo.act_per_joint = 2;
-    mo.extero = 0;
+    mo.extero = kPatchSize;  // 1410 on every task: zeros on flat ground
     mo.obs_mask.setConstant(mo.joints, mo.obs_per_joint, false);
     mo.act_mask.setConstant(mo.joints, 2, false);
     for (Index k = 0; k < kUnimalMaxLimbs; ++k) {
@@ -243,6 +335,8 @@ class UnimalTask : public Task {
     for (Index k = 0; k < mo.joints; ++k)
       for (Index c = 0; c < mo.obs_per_joint; ++c)
         if (mo.obs_mask(k, c)) mo.flat_obs.push_back({env::FlatObsEntry::Source::joint, k, c});
+    for (Index i = 0; i < mo.extero; ++i)
+      mo.flat_obs.push_back({env::FlatObsEntry::Source::extero, -1, i});
     mo.action_low.resize(m->nu);
     mo.action_high.resize(m->nu);
     for (int a = 0; a < m->nu; ++a) {
@@ -269,11 +363,18 @@ class UnimalTask : public Task {
     // agent.py: half of (the torso's height in the file - FLOOR_OFFSET); the loader lifted the
     // torso by the terrain height, which comes off again here.
     const double file_height = m->body_pos[3 * torso_ + 2] - metamorph::kTerrainHeight;
-    fall_threshold_ = metamorph::kStandHeightRatio * (file_height - metamorph::kFloorOffset);
+    fall_threshold_ = world_.stand_ratio() * (file_height - metamorph::kFloorOffset);
+    attach_world(m);
     return mo;
   }
 
   void reset(const mjModel* m, mjData* d, Rng& rng) override {
+    // A new world first, from a seed of its own drawn from the episode's stream, so that a
+    // snapshot carries the world as one number (save_state).
+    if (world_.kind != WorldKind::flat) {
+      world_seed_ = rng();
+      build_world();
+    }
     // As MetaMorph's reset_model: every qpos (the free joint's 7 included) and every qvel.
     add_uniform(d->qpos, m->nq, metamorph::kResetNoise, rng);
     add_uniform(d->qvel, m->nv, metamorph::kResetNoise, rng);
@@ -324,8 +425,15 @@ class UnimalTask : public Task {
         jf[10] = gear_of_joint_[std::size_t(j)];
       }
     }
+    if (world_.kind != WorldKind::flat) {
+      const double* xm = d->xmat + 9 * torso_;
+      patch_.sample(map_, d->xpos[3 * torso_], d->xpos[3 * torso_ + 1], std::atan2(xm[3], xm[0]),
+                    std::span<double>(obs.extero.data(), std::size_t(obs.extero.size())));
+    }
     for (std::size_t i = 0; i < entries_.size(); ++i)
-      obs.flat[Index(i)] = obs.joints(entries_[i].joint, entries_[i].feature);
+      obs.flat[Index(i)] = entries_[i].source == env::FlatObsEntry::Source::joint
+                               ? obs.joints(entries_[i].joint, entries_[i].feature)
+                               : obs.extero[entries_[i].feature];
   }
 
   void before_step(const mjModel*, const mjData* d, std::span<const double>) override {
@@ -335,18 +443,109 @@ class UnimalTask : public Task {
     return (d->xpos[3 * torso_] - x_before_) / (m->opt.timestep * frame_skip_);
   }
   // TerminateOnFalling: the torso's height above the ground, rounded to 3 decimals as
-  // UnimalHeightObs rounds it, at most the fall threshold.
+  // UnimalHeightObs rounds it, at most the fall threshold; on VT and obstacles also
+  // TerminateOnTerrainEdge: within edge_margin of a side of the corridor.
   bool terminated(const mjModel*, const mjData* d) const override {
+    if (world_.kind != WorldKind::flat) {
+      const double margin = world_.kind == WorldKind::vt ? world_.vt.edge_margin
+                                                         : world_.obstacles.edge_margin;
+      if (-map_.y0 - std::abs(d->xpos[3 * torso_ + 1]) <= margin) return true;
+    }
     return torso_height(d) <= fall_threshold_;
   }
+  // Above the ground under the torso: the floor's top on flat ground, else the map's cell
+  // there, at least 0 (a gap counts as 0, as UnimalHeightObs clips it).
   double torso_height(const mjData* d) const {
-    return std::nearbyint((d->xpos[3 * torso_ + 2] - metamorph::kTerrainHeight) * 1000) / 1000;
+    double ground = metamorph::kTerrainHeight;
+    if (world_.kind != WorldKind::flat)
+      ground = std::max(0.0, map_.read(map_.row_of(d->xpos[3 * torso_ + 1]),
+                                       map_.col_of(d->xpos[3 * torso_])));
+    return std::nearbyint((d->xpos[3 * torso_ + 2] - ground) * 1000) / 1000;
   }
   double fall_threshold() const { return fall_threshold_; }
   Index limbs() const { return limbs_; }
+  const WorldConfig& world() const { return world_; }
+  // This episode's world: its seed, its height map (tests may write a known map into it), and
+  // the obstacles placed.
+  std::uint64_t world_seed() const { return world_seed_; }
+  HeightMap& height_map() { return map_; }
+  const std::vector<Obstacle>& obstacles() const { return obstacles_; }
+  const HeightPatch& patch() const { return patch_; }
+
+  void save_state(io::StateWriter& w) const override {
+    if (world_.kind != WorldKind::flat) w.u64("unimal.world_seed", world_seed_);
+  }
+  void load_state(io::StateReader& r) override {
+    if (world_.kind == WorldKind::flat) return;
+    world_seed_ = r.u64("unimal.world_seed");
+    build_world();
+  }
+
+  // Draws this episode's world from world_seed_ into the height map and the private model: the
+  // height field's data (vt) or the boxes' places and sizes (obstacles).
+  void build_world() {
+    Rng rng(world_seed_);
+    mjModel* m = own_model_;
+    if (world_.kind == WorldKind::vt) {
+      generate_vt(world_.vt, rng, map_);
+      const float scale = float(1.0 / vt_elevation(world_.vt));
+      float* data = m->hfield_data + m->hfield_adr[hfield_];
+      for (std::size_t i = 0; i < map_.h.size(); ++i) data[i] = float(map_.h[i]) * scale;
+    } else if (world_.kind == WorldKind::obstacles) {
+      generate_obstacles(world_.obstacles, rng, map_, grid_, obstacles_);
+      const double hz = world_.obstacles.height / 2;
+      for (std::size_t i = 0; i < obstacles_.size(); ++i) {
+        const Obstacle& o = obstacles_[i];
+        const int g = obstacle_geoms_[i];
+        const double pos[3] = {o.x, o.y, o.placed ? kGroundHeight + hz : -100.0};
+        const double size[3] = {o.placed ? o.hx : 0.5, o.placed ? o.hy : 0.5, o.placed ? hz : 0.5};
+        for (int k = 0; k < 3; ++k) m->geom_pos[3 * g + k] = pos[k], m->geom_size[3 * g + k] = size[k];
+        // The broad phase reads the bounding sphere: it must follow the new size.
+        m->geom_rbound[g] = std::sqrt(size[0] * size[0] + size[1] * size[1] + size[2] * size[2]);
+      }
+    }
+  }
 
  private:
+  // Finds what build_world() writes (the height field, the boxes) and sizes the maps, once.
+  void attach_world(const mjModel* m) {
+    auto fail = [&](const std::string& what) {
+      throw ValueError("odm::mujoco: unimal '" + name_ + "' on " + world_name(world_.kind) +
+                       ": " + what);
+    };
+    if (world_.kind == WorldKind::flat) return;
+    if (!own_model_ || own_model_ != m)
+      fail("the model is not this copy's own (the environment calls attach_model first)");
+    if (world_.kind == WorldKind::vt) {
+      size_vt_map(world_.vt, map_);
+      hfield_ = mj_name2id(m, mjOBJ_HFIELD, "terrain");
+      if (hfield_ < 0) fail("the model has no height field 'terrain' (load it with this world)");
+      if (m->hfield_nrow[hfield_] != map_.rows || m->hfield_ncol[hfield_] != map_.cols)
+        fail("height field 'terrain' is " + std::to_string(m->hfield_nrow[hfield_]) + " x " +
+             std::to_string(m->hfield_ncol[hfield_]) + ", this world needs " +
+             std::to_string(map_.rows) + " x " + std::to_string(map_.cols));
+    } else {
+      size_obstacle_map(world_.obstacles, map_, grid_);
+      obstacles_.assign(std::size_t(world_.obstacles.count), Obstacle{});
+      obstacle_geoms_.assign(obstacles_.size(), -1);
+      for (std::size_t i = 0; i < obstacles_.size(); ++i) {
+        const std::string n = "obstacle/" + std::to_string(i);
+        obstacle_geoms_[i] = mj_name2id(m, mjOBJ_GEOM, n.c_str());
+        if (obstacle_geoms_[i] < 0) fail("the model has no geom '" + n + "' (load it with this world)");
+      }
+    }
+  }
+
   std::string name_;
+  WorldConfig world_;
+  mjModel* own_model_ = nullptr;  // the environment's private copy (worlds other than flat)
+  HeightMap map_;
+  HeightPatch patch_;
+  std::vector<char> grid_;  // obstacle placement: cells taken
+  std::vector<Obstacle> obstacles_;
+  std::vector<int> obstacle_geoms_;
+  int hfield_ = -1;
+  std::uint64_t world_seed_ = 0;
   int frame_skip_;
   Index max_steps_;
   Index limbs_ = 0;
@@ -359,14 +558,20 @@ class UnimalTask : public Task {
   mutable std::vector<double> jacp_, jacr_;  // 3 x nv each, sized once in morphology()
 };
 
-inline MujocoEnv make_unimal_env(const std::filesystem::path& file) {
-  return MujocoEnv(load_unimal_model(file), std::make_unique<UnimalTask>(file.stem().string()));
+inline MujocoEnv make_unimal_env(const std::filesystem::path& file, const WorldConfig& world = {}) {
+  return MujocoEnv(load_unimal_model(file, world),
+                   std::make_unique<UnimalTask>(file.stem().string(), world));
 }
 
-inline std::function<MujocoEnv(Index)> unimal_env_factory(const std::filesystem::path& file) {
-  ModelPtr model = load_unimal_model(file);
+// Copies share one loaded model on flat ground; on VT and obstacles each copies it (its world
+// differs per episode).
+inline std::function<MujocoEnv(Index)> unimal_env_factory(const std::filesystem::path& file,
+                                                          const WorldConfig& world = {}) {
+  ModelPtr model = load_unimal_model(file, world);
   const std::string name = file.stem().string();
-  return [model, name](Index) { return MujocoEnv(model, std::make_unique<UnimalTask>(name)); };
+  return [model, name, world](Index) {
+    return MujocoEnv(model, std::make_unique<UnimalTask>(name, world));
+  };
 }
 
 }  // namespace odm::mujoco
