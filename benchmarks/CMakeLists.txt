@@ -20,4 +20,8 @@ if(TARGET odm_mujoco)
   add_executable(bench_mujoco bench_mujoco.cpp)
   target_link_libraries(bench_mujoco PRIVATE odm_mujoco odm_warnings benchmark::benchmark Threads::Threads)
   target_compile_definitions(bench_mujoco PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
+  # Unimal on flat ground, variable terrain and obstacles with the height patch (issue 18).
+  add_executable(bench_worlds bench_worlds.cpp)
+  target_link_libraries(bench_worlds PRIVATE odm_mujoco odm_warnings benchmark::benchmark Threads::Threads)
+  target_compile_definitions(bench_worlds PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
 endif()

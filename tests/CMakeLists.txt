@@ -152,7 +152,7 @@ if(TARGET odm_mujoco)
   if(EXISTS "${ODM_SMOKE_UNIMAL}")
     add_test(NAME example.env_info_unimal COMMAND env_info --unimal ${ODM_SMOKE_UNIMAL} --steps 300)
     set_tests_properties(example.env_info_unimal PROPERTIES
-      PASS_REGULAR_EXPRESSION "K=12 joints, n=52 obs and m=2 actions per joint, x=0 extero, n_s=391, n_a=11")
+      PASS_REGULAR_EXPRESSION "K=12 joints, n=52 obs and m=2 actions per joint, x=1410 extero, n_s=1801, n_a=11")
   endif()
   add_test(NAME example.env_info_rejects_unknown_body COMMAND env_info --body hoper)
   set_tests_properties(example.env_info_rejects_unknown_body PROPERTIES

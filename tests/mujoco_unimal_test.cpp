@@ -61,9 +61,9 @@ TEST(Unimal, MorphologyIsPaddedToTwelveLimbs) {
   EXPECT_EQ(mo.act_per_joint, 2);
   EXPECT_EQ(mo.joints * mo.obs_per_joint, 624);  // the paper's n_s for unimal
   EXPECT_EQ(mo.joints * mo.act_per_joint, 24);   // and n_a: the padded slots
-  EXPECT_EQ(mo.extero, 0);                       // flat terrain: no height field
+  EXPECT_EQ(mo.extero, 1410);  // the height patch, zeros on flat ground (docs/design/0048)
   EXPECT_EQ(mo.flat_action_size(), 3);
-  EXPECT_EQ(mo.flat_obs_size(), 3 * 30 + 3 * 11);
+  EXPECT_EQ(mo.flat_obs_size(), 3 * 30 + 3 * 11 + 1410);
   EXPECT_EQ(mo.parent[0], -1);
   EXPECT_EQ(mo.parent[1], 0);
   EXPECT_EQ(mo.parent[2], 1);
@@ -402,7 +402,7 @@ TEST(Unimal, AllHundredBodiesLoadAndStep) {
     Index present = 0;
     for (Index k = 0; k < 12; ++k) present += mo.obs_mask.row(k).any();
     EXPECT_EQ(present, limbs + 1);
-    EXPECT_EQ(mo.flat_obs_size(), 30 * present + 11 * dof);
+    EXPECT_EQ(mo.flat_obs_size(), 30 * present + 11 * dof + 1410);
     const auto& first = env.reset(std::uint64_t(bodies));
     ASSERT_TRUE(first.flat.allFinite());
     std::vector<double> act(static_cast<std::size_t>(dof));

@@ -115,18 +115,33 @@ TEST(Worlds, VariableTerrainHasMetaMorphsFeatures) {
   size_vt_map(c, b);
   EXPECT_EQ(a.rows, 401);
   EXPECT_EQ(a.cols, 501);
+  std::vector<FlatStretch> flats;
+  flats.reserve(std::size_t(vt_flat_boxes(c)));
   std::mt19937_64 r1(7), r2(7), r3(8);
-  generate_vt(c, r1, a);
-  generate_vt(c, r2, b);
+  generate_vt(c, r1, a, flats);
+  generate_vt(c, r2, b, flats);
   EXPECT_EQ(a.h, b.h);  // a function of the seed
-  generate_vt(c, r3, b);
+  generate_vt(c, r3, b, flats);
   EXPECT_NE(a.h, b.h);
   // The first 4 m are flat; nothing rises above the ground by more than the highest bump; the
   // corridor is not flat; steps come in multiples of 0.2 (checked over many worlds).
   bool steps_seen = false, bumps_seen = false, rugged_seen = false;
   for (std::uint64_t seed = 0; seed < 20; ++seed) {
     std::mt19937_64 r(seed);
-    generate_vt(c, r, a);
+    generate_vt(c, r, a, flats);
+    // The flat stretches: within the capacity, the first from column 0, the last to the end,
+    // in order, and flat on the map.
+    ASSERT_FALSE(flats.empty());
+    EXPECT_LE(flats.size(), std::size_t(vt_flat_boxes(c)));
+    EXPECT_EQ(flats.front().begin, 0);
+    EXPECT_EQ(flats.back().end, a.cols);
+    for (std::size_t i = 0; i < flats.size(); ++i) {
+      EXPECT_LT(flats[i].begin, flats[i].end);
+      if (i > 0) {
+        EXPECT_GT(flats[i].begin, flats[i - 1].end);  // merged when adjacent
+      }
+      for (int col = flats[i].begin; col < flats[i].end; ++col) EXPECT_EQ(a.at(200, col), 1.0);
+    }
     for (int row = 0; row < a.rows; row += 50)
       for (int col = 0; col < 40; ++col) EXPECT_EQ(a.at(row, col), 1.0);
     double top = 0;
@@ -232,28 +247,64 @@ TEST(Worlds, VtIsAHeightFieldThatTheBodyStandsOn) {
   NEED_BODY();
   MujocoEnv env = make_unimal_env(kBody, world("vt"));
   const mjModel* m = env.model();
-  const int g = mj_name2id(m, mjOBJ_GEOM, "floor/0");
+  const int g = mj_name2id(m, mjOBJ_GEOM, "terrain");
   ASSERT_GE(g, 0);
   EXPECT_EQ(m->geom_type[g], mjGEOM_HFIELD);
   EXPECT_EQ(m->nhfield, 1);
+  const int floor0 = mj_name2id(m, mjOBJ_GEOM, "floor/0");  // the first flat stretch's box
+  ASSERT_GE(floor0, 0);
   for (const char* wall : {"boundary/front", "boundary/back", "boundary/left", "boundary/right"})
     EXPECT_GE(mj_name2id(m, mjOBJ_GEOM, wall), 0) << wall;
   // Fall threshold: 0.3 of the start height on VT, 0.5 on flat ground.
   MujocoEnv flat = make_unimal_env(kBody);
   EXPECT_NEAR(unimal_task(env).fall_threshold() / unimal_task(flat).fall_threshold(), 0.6, 1e-12);
-  // Standing still on the start flat, the body rests on the height field where the map says.
+  // Standing still on the start flat, the body rests on its box, as high as on flat ground.
   env.reset(2);
+  EXPECT_NEAR(m->geom_pos[3 * floor0 + 0] - m->geom_size[3 * floor0 + 0], -2.05, 1e-12);
+  EXPECT_EQ(m->geom_pos[3 * floor0 + 2] + m->geom_size[3 * floor0 + 2], 1.0);
   std::vector<double> zero(std::size_t(env.morphology().flat_action_size()), 0.0);
   for (int t = 0; t < 50; ++t) ASSERT_FALSE(env.step(zero).done());
   const mjData* d = env.data();
   bool touches = false;
-  for (int c = 0; c < d->ncon; ++c) touches = touches || d->contact[c].geom1 == g || d->contact[c].geom2 == g;
+  for (int c = 0; c < d->ncon; ++c)
+    touches = touches || d->contact[c].geom1 == floor0 || d->contact[c].geom2 == floor0;
   EXPECT_TRUE(touches);
   EXPECT_NEAR(unimal_task(env).torso_height(d), unimal_task(flat).torso_height([&] {
     flat.reset(2);
     for (int t = 0; t < 50; ++t) flat.step(zero);
     return flat.data();
   }()), 1e-4);
+}
+
+// Dropped onto a feature, the body lands on the height field at the map's height, not on the
+// ground below it.
+TEST(Worlds, AFeatureIsSolidWhereTheMapSays) {
+  NEED_BODY();
+  MujocoEnv env = make_unimal_env(kBody, world("vt:steps=0,rugged=0"));  // bumps only
+  env.reset(6);
+  UnimalTask& task = unimal_task(env);
+  const HeightMap& map = task.height_map();
+  int top = 0;
+  for (int c = 0; c < map.cols; ++c)
+    if (map.h[std::size_t(200 * map.cols + c)] > map.h[std::size_t(200 * map.cols + top)]) top = c;
+  const double h = map.h[std::size_t(200 * map.cols + top)];
+  ASSERT_GT(h, 1.5);  // a bump of 0.6 m or more
+  mjData* d = env.data();
+  const mjModel* m = env.model();
+  d->qpos[0] = map.x0 + double(top) / kCellsPerMetre;
+  d->qpos[1] = 0;
+  d->qpos[2] += h - 1;  // its start height above the bump's top
+  mj_forward(m, d);
+  std::vector<double> zero(std::size_t(env.morphology().flat_action_size()), 0.0);
+  const int terrain = mj_name2id(m, mjOBJ_GEOM, "terrain");
+  bool touched = false;
+  for (int t = 0; t < 40; ++t) {
+    env.step(zero);
+    for (int c = 0; c < d->ncon; ++c)
+      touched = touched || d->contact[c].geom1 == terrain || d->contact[c].geom2 == terrain;
+  }
+  EXPECT_TRUE(touched);
+  EXPECT_GT(d->xpos[3 * 1 + 2], h - 0.3);  // resting on the bump's top, not 0.6 m lower
 }
 
 TEST(Worlds, ObstacleBoxesStandWhereTheMapSays) {

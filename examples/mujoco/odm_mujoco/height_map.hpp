@@ -65,11 +65,19 @@ inline void size_vt_map(const VtConfig& c, HeightMap& map) {
              detail::cells(c.length) + 1);
 }
 
+// A run of flat columns [begin, end) of a VT map.
+struct FlatStretch {
+  int begin = 0, end = 0;
+};
+
 // MetaMorph's create_corridor: the first flat stretch, then (a flat stretch, a feature) until the
 // corridor is full; a feature that would run past the end is left out (the stretch stays flat).
 // Features: one sine bump along x (all rows), steps 0, s, ..., (n/2 - 1) s and back down, or
-// rugged squares (bands of rows, each a clipped triangle wave along x).
-inline void generate_vt(const VtConfig& c, std::mt19937_64& rng, HeightMap& map) {
+// rugged squares (bands of rows, each a clipped triangle wave along x). No feature dips below
+// the ground. `flats` receives the flat stretches, adjacent ones merged (MetaMorph makes them
+// boxes, and so do we: unimal.hpp), within the capacity reserved for them.
+inline void generate_vt(const VtConfig& c, std::mt19937_64& rng, HeightMap& map,
+                        std::vector<FlatStretch>& flats) {
   using namespace detail;
   std::fill(map.h.begin(), map.h.end(), kGroundHeight);
   int kinds[3], n_kinds = 0;  // TERRAIN.TYPES, in a fixed order
@@ -77,10 +85,18 @@ inline void generate_vt(const VtConfig& c, std::mt19937_64& rng, HeightMap& map)
   if (c.steps) kinds[n_kinds++] = 1;
   if (c.rugged) kinds[n_kinds++] = 2;
   const int limit = map.cols - 1;  // the last column, at the far end
+  flats.clear();
+  auto flat_to = [&](int from, int to) {
+    if (!flats.empty() && flats.back().end == from) flats.back().end = to;
+    else if (flats.size() < flats.capacity()) flats.push_back({from, to});
+  };
   int end = cells(2 * c.start_flat);
+  flat_to(0, end);
   while (end < limit) {
     const int kind = kinds[draw_index(n_kinds, rng)];
-    end = std::min(limit, end + cells(2 * draw(c.flat_length, rng)));  // flat: nothing to write
+    const int flat_end = std::min(limit, end + cells(2 * draw(c.flat_length, rng)));
+    flat_to(end, flat_end);  // flat: the ground, nothing to write
+    end = flat_end;
     const int n = cells(2 * draw(kind == 1 ? c.step_length : c.bump_length, rng));
     if (end + n > limit) continue;
     if (kind == 0) {
@@ -113,6 +129,7 @@ inline void generate_vt(const VtConfig& c, std::mt19937_64& rng, HeightMap& map)
     }
     end += n;
   }
+  flat_to(end, map.cols);  // the last column
 }
 
 // One obstacle box: centre (x, y), half sizes (hx, hy), and its height above the ground.

@@ -122,6 +122,13 @@ inline double vt_elevation(const VtConfig& c) {
                                    c.rugged_clip.hi, 0.1});
 }
 constexpr int kVtHfieldBase = 1;  // m of solid under the height field's lowest point
+// How many flat stretches a VT corridor can have: one per feature that fits, the first and the
+// last. Each is a box (MetaMorph's floor/N segments): a body on a box costs MuJoCo a fraction
+// of what the height field's prisms cost (docs/design/0048).
+inline int vt_flat_boxes(const VtConfig& c) {
+  const double shortest = 2 * (c.flat_length.lo + std::min(c.bump_length.lo, c.step_length.lo));
+  return int(c.length / shortest) + 2;
+}
 
 inline WorldXml world_xml(const WorldConfig& w) {
   using detail::box;
@@ -132,12 +139,15 @@ inline WorldXml world_xml(const WorldConfig& w) {
     HeightMap map;
     size_vt_map(c, map);
     const double xa = -c.start_flat, xb = c.length - c.start_flat;
+    std::string world = "<geom name=\"terrain\" type=\"hfield\" hfield=\"terrain\" pos=\"" +
+                        xml_numbers({(xa + xb) / 2, 0, 0}) + "\"/>";
+    for (int i = 0; i < vt_flat_boxes(c); ++i)
+      world += box("floor/" + std::to_string(i), {0, 0, -100}, {0.5, 0.5, 0.5});
     return {"<hfield name=\"terrain\" nrow=\"" + std::to_string(map.rows) + "\" ncol=\"" +
                 std::to_string(map.cols) + "\" size=\"" +
                 xml_numbers({c.length / 2, c.half_width, vt_elevation(c), double(kVtHfieldBase)}) +
                 "\"/>",
-            "<geom name=\"floor/0\" type=\"hfield\" hfield=\"terrain\" pos=\"" +
-                xml_numbers({(xa + xb) / 2, 0, 0}) + "\"/>" + detail::walls(xa, xb, c.half_width)};
+            world + detail::walls(xa, xb, c.half_width)};
   }
   const ObstacleConfig& c = w.obstacles;
   const double xa = -c.start_flat, xb = c.length - c.start_flat;
@@ -487,10 +497,28 @@ class UnimalTask : public Task {
     Rng rng(world_seed_);
     mjModel* m = own_model_;
     if (world_.kind == WorldKind::vt) {
-      generate_vt(world_.vt, rng, map_);
+      generate_vt(world_.vt, rng, map_, flats_);
+      // The height field holds the features; under the flat stretches it drops to 0, below
+      // their boxes, except at a stretch's first and last column, where it meets a feature.
       const float scale = float(1.0 / vt_elevation(world_.vt));
       float* data = m->hfield_data + m->hfield_adr[hfield_];
       for (std::size_t i = 0; i < map_.h.size(); ++i) data[i] = float(map_.h[i]) * scale;
+      for (std::size_t i = 0; i < floor_geoms_.size(); ++i) {
+        const int g = floor_geoms_[i];
+        double pos[3] = {0, 0, -100}, size[3] = {0.5, 0.5, 0.5};
+        if (i < flats_.size()) {
+          const FlatStretch f = flats_[i];
+          for (int r = 0; r < map_.rows; ++r)
+            for (int col = f.begin + 1; col < f.end - 1; ++col) data[r * map_.cols + col] = 0.f;
+          // Half a cell over each end: no feature dips below the ground, so the overlap is hidden.
+          const double x_a = map_.x0 + (f.begin - 0.5) / kCellsPerMetre;
+          const double x_b = map_.x0 + (f.end - 0.5) / kCellsPerMetre;
+          pos[0] = (x_a + x_b) / 2, pos[2] = kGroundHeight - 1;
+          size[0] = (x_b - x_a) / 2, size[1] = world_.vt.half_width, size[2] = 1;
+        }
+        for (int k = 0; k < 3; ++k) m->geom_pos[3 * g + k] = pos[k], m->geom_size[3 * g + k] = size[k];
+        m->geom_rbound[g] = std::sqrt(size[0] * size[0] + size[1] * size[1] + size[2] * size[2]);
+      }
     } else if (world_.kind == WorldKind::obstacles) {
       generate_obstacles(world_.obstacles, rng, map_, grid_, obstacles_);
       const double hz = world_.obstacles.height / 2;
@@ -524,6 +552,14 @@ class UnimalTask : public Task {
         fail("height field 'terrain' is " + std::to_string(m->hfield_nrow[hfield_]) + " x " +
              std::to_string(m->hfield_ncol[hfield_]) + ", this world needs " +
              std::to_string(map_.rows) + " x " + std::to_string(map_.cols));
+      floor_geoms_.assign(std::size_t(vt_flat_boxes(world_.vt)), -1);
+      flats_.clear();
+      flats_.reserve(floor_geoms_.size());
+      for (std::size_t i = 0; i < floor_geoms_.size(); ++i) {
+        const std::string n = "floor/" + std::to_string(i);
+        floor_geoms_[i] = mj_name2id(m, mjOBJ_GEOM, n.c_str());
+        if (floor_geoms_[i] < 0) fail("the model has no geom '" + n + "' (load it with this world)");
+      }
     } else {
       size_obstacle_map(world_.obstacles, map_, grid_);
       obstacles_.assign(std::size_t(world_.obstacles.count), Obstacle{});
@@ -544,6 +580,8 @@ class UnimalTask : public Task {
   std::vector<char> grid_;  // obstacle placement: cells taken
   std::vector<Obstacle> obstacles_;
   std::vector<int> obstacle_geoms_;
+  std::vector<FlatStretch> flats_;  // vt: this episode's flat stretches (capacity: the boxes)
+  std::vector<int> floor_geoms_;    // vt: their boxes
   int hfield_ = -1;
   std::uint64_t world_seed_ = 0;
   int frame_skip_;
