@@ -1,6 +1,7 @@
 // The bodies the example programs run, by name, in one place: the pure C++ planar reachers and,
 // when examples/mujoco is built (ODM_EXAMPLES_MUJOCO), the Gymnasium v4 MuJoCo bodies and Unimal
-// MJCF files ("unimal:<path>"; a bare name is looked up as unimal_files.hpp says).
+// MJCF files ("unimal:<path>", on a task other than flat ground "unimal:<path>|vt" or
+// "unimal:<path>|obstacles:count=20"; a bare name is looked up as unimal_files.hpp says).
 //
 //   examples::with_body("hopper", [&]<class E>(const examples::Body<E>& body) { ... });
 //
@@ -38,6 +39,24 @@ struct Body {
 };
 
 inline constexpr const char* kUnimalPrefix = "unimal:";  // body name of a Unimal file
+inline constexpr char kTaskSeparator = '|';               // then its task, unless flat
+
+// A Unimal body name's file and task ("flat" when it names none).
+inline std::pair<std::string, std::string> unimal_file_and_task(const std::string& name) {
+  std::string rest = name.substr(std::string(kUnimalPrefix).size());
+  const std::size_t bar = rest.rfind(kTaskSeparator);
+  if (bar == std::string::npos) return {rest, "flat"};
+  return {rest.substr(0, bar), rest.substr(bar + 1)};
+}
+
+// Short names for run folders and titles: "unimal-<stem>" (then "-vt" or "-obstacles") or the
+// body's own name.
+inline std::string body_label(const std::string& name) {
+  if (!name.starts_with(kUnimalPrefix)) return name;
+  const auto [file, task] = unimal_file_and_task(name);
+  const std::string kind = task.substr(0, task.find(':'));
+  return "unimal-" + std::filesystem::path(file).stem().string() + (kind == "flat" ? "" : "-" + kind);
+}
 
 // "reacher2" .. "reacher8", with "_passive" for the masked variant (last joint unactuated).
 inline bool reacher_config(const std::string& name, env::PlanarReacherConfig& config) {
@@ -61,11 +80,30 @@ inline std::string known_bodies() {
   return known;
 }
 
-// The body name for --body / --unimal (exactly one of them, or neither: reacher2).
-inline std::string body_name(const std::string& body_flag, const std::string& unimal_flag) {
+// The body name for --body / --unimal (exactly one of them, or neither: reacher2) and --task
+// (Unimal bodies only: flat, vt or obstacles, optionally with settings, docs/design/0048).
+inline std::string body_name(const std::string& body_flag, const std::string& unimal_flag,
+                             const std::string& task_flag = "flat") {
   if (!unimal_flag.empty() && !body_flag.empty())
     throw std::invalid_argument("give --body or --unimal, not both");
-  if (!unimal_flag.empty()) return kUnimalPrefix + find_unimal_file(unimal_flag);
+  const std::string task = task_flag.empty() ? "flat" : task_flag;
+  if (task != "flat" && unimal_flag.empty())
+    throw std::invalid_argument("--task " + printable(task) +
+                                ": tasks are for Unimal bodies (--unimal <file>); --body " +
+                                (body_flag.empty() ? "reacher2" : printable(body_flag)) + " has its own");
+  if (!unimal_flag.empty()) {
+    const std::string file = find_unimal_file(unimal_flag);
+    if (file.find(kTaskSeparator) != std::string::npos)
+      throw std::invalid_argument("--unimal " + printable(file) + ": a path with '|' cannot be named");
+#ifdef ODM_EXAMPLES_MUJOCO
+    try {
+      (void)mujoco::parse_world(task);  // a bad task is refused here, naming the setting
+    } catch (const ValueError& e) {
+      throw std::invalid_argument(std::string("--task: ") + e.what());
+    }
+#endif
+    return kUnimalPrefix + file + (task == "flat" ? "" : std::string(1, kTaskSeparator) + task);
+  }
   return body_flag.empty() ? "reacher2" : body_flag;
 }
 
@@ -75,7 +113,7 @@ int with_body(const std::string& name, F&& f) {
   if (env::PlanarReacherConfig config; reacher_config(name, config))
     return f(Body<Reacher>{name, [config](Index) { return Reacher(env::PlanarReacher{config}, 50); }});
   if (name.starts_with(kUnimalPrefix)) {
-    const std::string file = name.substr(std::string(kUnimalPrefix).size());
+    const auto [file, task] = unimal_file_and_task(name);
 #ifdef ODM_EXAMPLES_MUJOCO
     if (const std::string why = io::unreadable_reason(file); !why.empty())
       throw std::invalid_argument(
@@ -83,7 +121,7 @@ int with_body(const std::string& name, F&& f) {
           (std::filesystem::path(file).has_parent_path()
                ? std::string()
                : std::string(" (a name alone is looked up in ") + kUnimalSearchText + ")"));
-    return f(Body<mujoco::MujocoEnv>{name, mujoco::unimal_env_factory(file)});
+    return f(Body<mujoco::MujocoEnv>{name, mujoco::unimal_env_factory(file, mujoco::parse_world(task))});
 #else
     throw std::invalid_argument("--unimal " + file + ": this program was built without MuJoCo");
 #endif

@@ -91,7 +91,8 @@ inline int evaluate(int argc, char** argv) {
   const std::string checkpoint = cli.text("checkpoint", "");
   const std::string algo = cli.text("algo", "ppo");
   const std::string body_flag = cli.text("body", ""), unimal = cli.text("unimal", "");
-  std::string body = body_flag.empty() && unimal.empty() ? "" : body_name(body_flag, unimal);
+  const std::string task = cli.text("task", "flat");
+  std::string body = body_flag.empty() && unimal.empty() ? "" : body_name(body_flag, unimal, task);
   const long episodes = cli.integer("episodes", 20, 1, 1'000'000);
   const long seed = cli.integer("seed", 12345, 0, 1L << 62);
   const long copies = cli.integer("envs", 4, 1, 4096);

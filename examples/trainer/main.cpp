@@ -167,7 +167,8 @@ int train(int argc, char** argv) {
     std::fputs(examples::train_reference_markdown().c_str(), stdout);
     return 0;
   }
-  const std::string body = examples::body_name(cl.flag("body", ""), cl.flag("unimal", ""));
+  const std::string body =
+      examples::body_name(cl.flag("body", ""), cl.flag("unimal", ""), cl.flag("task", "flat"));
   const std::string algo = cl.flag("algo", "ppo");
   if (algo != "ppo")
     throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo; "
@@ -209,8 +210,7 @@ int train(int argc, char** argv) {
   }
   const examples::TrainSettings& s = settings.values();
   const rl::PpoConfig& config = s.ppo;
-  const std::string out = cl.flag("out", "runs/" + (body.starts_with(examples::kUnimalPrefix)
-      ? "unimal-" + std::filesystem::path(body.substr(std::strlen(examples::kUnimalPrefix))).stem().string() : body));
+  const std::string out = cl.flag("out", "runs/" + examples::body_label(body));
   const bool overwrite = cl.flag_switch("overwrite", false);
   const long inject_nan = std::stol(cl.flag("debug_inject_nan", "0"));  // tests the fault path
 
@@ -351,9 +351,7 @@ int train(int argc, char** argv) {
           if (std::isfinite(ret[i])) xs.push_back(at[i]), ys.push_back(ret[i]);
           if (std::isfinite(ev[i])) ex.push_back(at[i]), ey.push_back(ev[i]);
         }
-        const std::string shown = body.starts_with(examples::kUnimalPrefix)  // no paths in titles
-            ? "Unimal " + std::filesystem::path(body.substr(std::strlen(examples::kUnimalPrefix))).stem().string()
-            : body;
+        const std::string shown = examples::body_label(body);  // no paths in titles
         io::SvgPlot plot("PPO on " + shown + " (seed " + std::to_string(s.seed) + ")", "environment steps",
                          "episode return");
         plot.add("training (stochastic, last 100 episodes)", xs, ys);

@@ -67,7 +67,8 @@ inline int render(int argc, char** argv) {
   const std::string checkpoint = cli.text("checkpoint", "");
   const std::string algo = cli.text("algo", "ppo");
   const std::string body_flag = cli.text("body", ""), unimal = cli.text("unimal", "");
-  std::string body = body_flag.empty() && unimal.empty() ? "" : body_name(body_flag, unimal);
+  const std::string task = cli.text("task", "flat");
+  std::string body = body_flag.empty() && unimal.empty() ? "" : body_name(body_flag, unimal, task);
   const double seconds = cli.real("seconds", 5, 0.01, 3600);
   const std::vector<double> keys = key_seconds(cli.text("keyframes", "1,2,3,4,5"), seconds);
   const long width = cli.integer("width", 640, 16, 4096), height = cli.integer("height", 480, 16, 4096);
@@ -99,8 +100,7 @@ inline int render(int argc, char** argv) {
     } else {
       const std::string out = !out_flag.empty() ? out_flag
           : !checkpoint.empty() ? (std::filesystem::path(checkpoint).parent_path() / "render").string()
-          : "runs/render-" + (body.starts_with(kUnimalPrefix)
-              ? "unimal-" + std::filesystem::path(body.substr(std::strlen(kUnimalPrefix))).stem().string() : body);
+          : "runs/render-" + body_label(body);
       mujoco::MujocoEnv& copy = raw.environment(0);
       mujoco::OffscreenRenderer renderer(copy.model(), int(width), int(height), camera);
       std::filesystem::create_directories(out);
@@ -134,6 +134,8 @@ inline int render(int argc, char** argv) {
             returns += (returns.empty() ? "" : ", ") + json_number(std::round(raw.episode(0).episode_return * 10) / 10);
           }
         }
+        // A new episode on VT has new heights in the model: the renderer's copy follows.
+        if (step == 0 || raw.done(0)) renderer.follow_world(copy.model());
         const std::vector<unsigned char>& rgb = renderer.render(copy.data());
         if (video && std::fwrite(rgb.data(), 1, rgb.size(), video) != rgb.size()) {
           pclose(video);

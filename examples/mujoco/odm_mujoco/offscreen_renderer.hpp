@@ -80,6 +80,19 @@ class OffscreenRenderer {
   ~OffscreenRenderer() { release(); }
 
   int width() const { return width_; }
+  // Takes over what a task rewrites in its model per episode (Unimal VT and obstacles: geom
+  // places and sizes, height-field heights) from `source`, the model this renderer was made
+  // from, and sends the height fields to the GPU again (mjr_makeContext sent them once).
+  void follow_world(const mjModel* source) {
+    if (source->ngeom != model_->ngeom || source->nhfielddata != model_->nhfielddata)
+      throw ValueError("render: follow_world: another model than the one this renderer drew");
+    std::copy_n(source->geom_pos, 3 * source->ngeom, model_->geom_pos);
+    std::copy_n(source->geom_size, 3 * source->ngeom, model_->geom_size);
+    std::copy_n(source->geom_rbound, source->ngeom, model_->geom_rbound);
+    std::copy_n(source->hfield_data, source->nhfielddata, model_->hfield_data);
+    OSMesaMakeCurrent(gl_, buffer_.data(), GL_UNSIGNED_BYTE, width_, height_);
+    for (int h = 0; h < model_->nhfield; ++h) mjr_uploadHField(model_.get(), &context_, h);
+  }
   int height() const { return height_; }
 
   // The picture of data's current state (positions as the last mj_step or mj_forward left them).
