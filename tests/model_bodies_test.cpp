@@ -182,3 +182,35 @@ TEST(ModelBodies, PresetParameterCounts) {
 
 }  // namespace
 }  // namespace odm::model
+
+namespace odm::model {
+namespace {
+
+// The Unimal family as the environments give it since the worlds (docs/design/0048): x = 1410,
+// the height patch, on every task. Embed_x (1410 -> e) appears, MLP_s takes one more token of
+// e, and Proj_s predicts the 1410 values too. The differences from x = 0 are checked against
+// the layer sizes counted by hand (weights + biases) for both presets. x = 0 stays the family of
+// the other tests here (a Unimal-shaped body without exteroception).
+TEST(ModelBodies, UnimalWithHeightPatchParameterCounts) {
+  RowMatrix<bool> obs = RowMatrix<bool>::Constant(12, 52, true), act = RowMatrix<bool>::Constant(12, 2, true);
+  const env::Morphology flat = test::morphology_from_masks("unimal", obs, act, 0);
+  const env::Morphology patch = test::morphology_from_masks("unimal", obs, act, 1410);
+  for (const char* name : {"paper", "code"}) {
+    OdmModel<S> a(preset(name), {family_of(flat, "unimal")}), b(preset(name), {family_of(patch, "unimal")});
+    const Index body_a = nn::count_parameters(a.body("unimal")), body_b = nn::count_parameters(b.body("unimal"));
+    std::printf("preset %s: unimal modules x = 0: %ld, x = 1410: %ld (total %ld)\n", name, long(body_a),
+                long(body_b), long(nn::count_parameters(b)));
+    const bool paper = std::string(name) == "paper";
+    const long e = 128, h = 512, x = 1410;
+    // Embed_x and Proj_s are one layer in both presets; MLP_s has a hidden layer of 512 in
+    // `code` (its token MLP), none in `paper`.
+    const long embed_x = x * e + e;
+    const long mlp_s = paper ? e * e : e * h;  // the extra input token's weights
+    const long proj_s = e * x + x;             // the extra outputs
+    EXPECT_EQ(body_b - body_a, embed_x + mlp_s + proj_s);
+    EXPECT_EQ(nn::count_parameters(b), paper ? 3782307 : 5143587);  // docs/model.md's table
+  }
+}
+
+}  // namespace
+}  // namespace odm::model

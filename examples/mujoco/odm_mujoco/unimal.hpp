@@ -1,4 +1,5 @@
-// Unimal bodies (MetaMorph's Unimal-100 MJCF) on flat-terrain locomotion, simulated as MetaMorph
+// Unimal bodies (MetaMorph's Unimal-100 MJCF) on locomotion over flat terrain, variable terrain
+// or obstacles (world_config.hpp, docs/design/0048-unimal-worlds.md), simulated as MetaMorph
 // simulates them (agrimgupta92/metamorph: envs/modules/agent.py, floor.py, tasks/unimal.py,
 // wrappers/hfield.py, config.py; docs/design/0042-bodies-as-published.md).
 //
@@ -13,10 +14,12 @@
 // PROPRIOCEPTIVE_OBS_TYPES): a 30-value limb part and two 11-value joint slots, slot 0 for
 // limbx/N and slot 1 for limby/N. Bodies are padded to 12 tokens (24 action slots) with masks;
 // the flat observation and action hold the present cells only, in token order
-// (docs/design/0018-unimal.md).
+// (docs/design/0018-unimal.md), then the 1410 values of the height patch (height_patch.hpp; 0 on
+// flat ground). On VT and obstacles the floor box gives way to the world's geometry (world_xml)
+// and the fall threshold uses the ground under the torso.
 // Reward: torso x velocity. Reset: every qpos and qvel += U(-0.005, 0.005). Terminated when the
-// torso's height above the ground, rounded to 3 decimals, is at most half of (its height in the
-// file minus the floor offset 0.2). 1000 steps of 4 x the file's timestep (0.005 s).
+// torso's height above the ground, rounded to 3 decimals, is at most 0.5 (0.3 on VT) x (its
+// height in the file minus the floor offset 0.2). 1000 steps of 4 x the file's timestep (0.005 s).
 #pragma once
 
 #include <mujoco/mujoco.h>
@@ -53,7 +56,7 @@ constexpr int kGeomCondim = 3;                        // XML.GEOM_CONDIM
 constexpr const char* kGeomFriction = "0.7 0.1 0.1";  // XML.GEOM_FRICTION
 constexpr double kTerrainHeight = 1.0;                // TERRAIN.SIZE[2]: the floor's top face
 constexpr double kFloorOffset = 0.2;                  // TERRAIN.FLOOR_OFFSET
-constexpr double kStandHeightRatio = 0.5;             // ENV.STAND_HEIGHT_RATIO
+// ENV.STAND_HEIGHT_RATIO (0.5) is WorldConfig's flat_stand_ratio (world_config.hpp).
 constexpr double kResetNoise = 5e-3;                  // ENV.RESET_NOISE_SCALE
 // utils/camera.py, in the order agent.py adds them: to the torso, then to the world.
 constexpr const char* kTorsoCameras =
