@@ -198,7 +198,22 @@ if(TARGET odm_trainer AND TARGET odm_mujoco)
     set_tests_properties(example.odm_unimal_by_name PROPERTIES
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
       PASS_REGULAR_EXPRESSION "body unimal:[^ ]*unimal-100/xml/floor-1409-0-12-01-12-30-07.xml")
+    # Its worlds (docs/design/0048): a short run on variable terrain; a setting out of range and a
+    # task for a body without worlds are refused by name.
+    add_test(NAME example.odm_unimal_vt COMMAND odm_trainer train --unimal ${name} --task vt
+      --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_vt_out --overwrite)
+    set_tests_properties(example.odm_unimal_vt PROPERTIES
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
+      PASS_REGULAR_EXPRESSION "body unimal:[^ ]*floor-1409-0-12-01-12-30-07.xml\\|vt")
+    add_test(NAME example.odm_unimal_task_out_of_range COMMAND odm_trainer train --unimal ${name}
+      --task obstacles:count=900)
+    set_tests_properties(example.odm_unimal_task_out_of_range PROPERTIES
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
+      PASS_REGULAR_EXPRESSION "--task: odm::mujoco: world setting obstacles.count = 900 is out of range: must be in \\[0, 500\\]")
   endif()
+  add_test(NAME example.odm_task_needs_unimal COMMAND odm_trainer train --body hopper --task vt)
+  set_tests_properties(example.odm_task_needs_unimal PROPERTIES
+    PASS_REGULAR_EXPRESSION "--task vt: tasks are for Unimal bodies \\(--unimal <file>\\); --body hopper has its own")
 endif()
 
 # The example trainer (examples/trainer, program `odm`): a short run, evaluation of its checkpoint,
