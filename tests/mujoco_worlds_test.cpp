@@ -1,6 +1,8 @@
 // Unimal worlds (docs/design/0048): variable terrain and obstacles drawn per episode from a seed,
 // the 30 x 47 height patch (x = 1410 on every task), the fall and edge rules on them, settings
 // refused by name, determinism over threads, snapshots, and every Unimal-100 body on both worlds.
+#include "support/allocation_counter.hpp"  // first: it replaces the allocator
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -307,6 +309,64 @@ TEST(Worlds, AFeatureIsSolidWhereTheMapSays) {
   EXPECT_GT(d->xpos[3 * 1 + 2], h - 0.3);  // resting on the bump's top, not 0.6 m lower
 }
 
+// MuJoCo's height field holds the map cell by cell (rows along +y, columns along +x), and MuJoCo
+// reads it so: a body dropped onto rugged squares, whose heights change across the corridor
+// too, touches the height field only where the map's surrounding cells put the surface.
+// (mj_ray is no judge here: in MuJoCo 2.2.2 it misses the height field's triangles on some rows
+// and reports the base, while contacts there are right.)
+TEST(Worlds, HeightFieldMatchesTheMapCellByCell) {
+  NEED_BODY();
+  MujocoEnv env = make_unimal_env(kBody, world("vt:bumps=0,steps=0"));  // rugged squares only
+  env.reset(8);
+  const HeightMap& map = unimal_task(env).height_map();
+  const mjModel* m = env.model();
+  mjData* d = env.data();
+  const int terrain = mj_name2id(m, mjOBJ_GEOM, "terrain");
+  const float* data = m->hfield_data + m->hfield_adr[m->geom_dataid[terrain]];
+  const double top = m->hfield_size[4 * m->geom_dataid[terrain] + 2];
+  int feature_cells = 0;
+  for (int r = 0; r < map.rows; ++r)
+    for (int c = 0; c < map.cols; ++c) {
+      const double h = map.h[std::size_t(r * map.cols + c)];
+      if (h <= 1.0) continue;  // flat ground: under a box, or lowered
+      ++feature_cells;
+      ASSERT_NEAR(double(data[r * map.cols + c]) * top, h, 1e-6) << r << ", " << c;
+    }
+  EXPECT_GT(feature_cells, 10000);
+  // Drop the body at a few rugged places and check every contact with the height field.
+  std::vector<double> zero(std::size_t(env.morphology().flat_action_size()), 0.0);
+  int contacts = 0;
+  for (int row : {60, 145, 230, 315}) {
+    int col = -1;
+    for (int c = 0; c < map.cols && col < 0; ++c)
+      if (map.h[std::size_t(row * map.cols + c)] > 1.15) col = c + 20;
+    ASSERT_GE(col, 0);
+    env.reset(8);
+    d->qpos[0] = map.x0 + double(col) / kCellsPerMetre;
+    d->qpos[1] = map.y0 + double(row) / kCellsPerMetre;
+    d->qpos[2] += map.h[std::size_t(row * map.cols + col)] - 1 + 0.1;
+    mj_forward(m, d);
+    for (int t = 0; t < 30; ++t) {
+      if (env.step(zero).done()) break;
+      for (int k = 0; k < d->ncon; ++k) {
+        const mjContact& con = d->contact[k];
+        if (con.geom1 != terrain && con.geom2 != terrain) continue;
+        const int c = map.col_of(con.pos[0]), r = map.row_of(con.pos[1]);
+        double lo = 1e9, hi = -1e9;
+        for (int dr = 0; dr < 2; ++dr)
+          for (int dc = 0; dc < 2; ++dc) {
+            const double v = double(data[(r + dr) * map.cols + c + dc]) * top;
+            lo = std::min(lo, v), hi = std::max(hi, v);
+          }
+        EXPECT_GE(con.pos[2], lo - 0.02) << "contact at " << con.pos[0] << ", " << con.pos[1];
+        EXPECT_LE(con.pos[2], hi + 0.02) << "contact at " << con.pos[0] << ", " << con.pos[1];
+        ++contacts;
+      }
+    }
+  }
+  EXPECT_GT(contacts, 20);
+}
+
 TEST(Worlds, ObstacleBoxesStandWhereTheMapSays) {
   NEED_BODY();
   MujocoEnv env = make_unimal_env(kBody, world("obstacles"));
@@ -398,6 +458,33 @@ TEST(Worlds, SnapshotsResumeBitForBit) {
     b.load_snapshot(r);
     r.finish();
     EXPECT_TRUE(bit_equal(trace(b, 17, 60), want));
+  }
+}
+
+// A new world at every reset and the patch at every step, out of storage sized once.
+TEST(Worlds, StepsAndResetsDoNotAllocate) {
+  NEED_BODY();
+  if (!ODM_TEST_COUNTS_MALLOC) GTEST_SKIP() << "malloc is AddressSanitizer's here; counted in release";
+  for (const char* spec : {"flat", "vt", "obstacles"}) {
+    SCOPED_TRACE(spec);
+    MujocoEnv env = make_unimal_env(kBody, world(spec));
+    std::vector<double> act(static_cast<std::size_t>(env.morphology().flat_action_size()), 0.0);
+    env.reset(0);
+    env.step(act);
+    long in_steps = 0, in_resets = 0;
+    {
+      test::AllocationWindow window;
+      for (int t = 0; t < 20; ++t)
+        if (env.step(act).done()) break;
+      in_steps = window.count();
+    }
+    {
+      test::AllocationWindow window;
+      for (std::uint64_t s = 1; s < 4; ++s) env.reset(s);
+      in_resets = window.count();
+    }
+    EXPECT_EQ(in_steps, 0);
+    EXPECT_EQ(in_resets, 0);
   }
 }
 

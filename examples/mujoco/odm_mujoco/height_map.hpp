@@ -57,6 +57,12 @@ inline double triangle(double t) {
   return u < M_PI ? -1 + 2 * u / M_PI : 1 - 2 * (u - M_PI) / M_PI;
 }
 inline double round3(double v) { return std::nearbyint(v * 1000) / 1000; }
+// Copies columns [col, col + n) of row `from` into rows [first, last): features that do not
+// change across the corridor are computed once.
+inline void copy_rows(HeightMap& map, int from, int first, int last, int col, int n) {
+  const double* src = &map.at(from, col);
+  for (int r = first; r < last; ++r) std::copy_n(src, n, &map.at(r, col));
+}
 }  // namespace detail
 
 // The corridor of a VT world: x from -start_flat to length - start_flat, y in [-w, w].
@@ -101,29 +107,28 @@ inline void generate_vt(const VtConfig& c, std::mt19937_64& rng, HeightMap& map,
     if (end + n > limit) continue;
     if (kind == 0) {
       const double top = draw(c.bump_height, rng);
-      for (int k = 0; k < n; ++k) {
-        const double v = kGroundHeight + top * std::sin(M_PI * k / std::max(1, n - 1));
-        for (int r = 0; r < map.rows; ++r) map.at(r, end + k) = round3(v);
-      }
+      for (int k = 0; k < n; ++k)
+        map.at(0, end + k) = round3(kGroundHeight + top * std::sin(M_PI * k / std::max(1, n - 1)));
+      copy_rows(map, 0, 1, map.rows, end, n);
     } else if (kind == 1) {
       const int half = c.step_count / 2;
       const int unit = n / c.step_count;  // the middle level takes two units and any remainder
       for (int k = 0; k < n; ++k) {
         const int from_start = k / std::max(1, unit), from_end = (n - 1 - k) / std::max(1, unit);
         const int level = std::min({from_start, from_end, half - 1});
-        for (int r = 0; r < map.rows; ++r)
-          map.at(r, end + k) = round3(kGroundHeight + level * c.step_height);
+        map.at(0, end + k) = round3(kGroundHeight + level * c.step_height);
       }
+      copy_rows(map, 0, 1, map.rows, end, n);
     } else {
       for (int r = 0; r < map.rows;) {
         const int band = int(draw(c.rugged_band, rng));
         const double f = draw(c.rugged_half_periods, rng);
         const double clip = draw(c.rugged_clip, rng);
-        for (int rr = r; rr < std::min(map.rows, r + band); ++rr)
-          for (int k = 0; k < n; ++k) {
-            const double t = f * M_PI * k / std::max(1, n - 1);
-            map.at(rr, end + k) = round3(kGroundHeight + std::min(triangle(t) + 1, clip));
-          }
+        for (int k = 0; k < n; ++k) {
+          const double t = f * M_PI * k / std::max(1, n - 1);
+          map.at(r, end + k) = round3(kGroundHeight + std::min(triangle(t) + 1, clip));
+        }
+        copy_rows(map, r, r + 1, std::min(map.rows, r + band), end, n);
         r += std::max(1, band);
       }
     }
