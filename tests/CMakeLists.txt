@@ -194,7 +194,7 @@ if(TARGET odm_trainer AND TARGET odm_mujoco)
   if(EXISTS "${PROJECT_SOURCE_DIR}/data/unimal-100/xml/${name}.xml" OR
      EXISTS "${PROJECT_SOURCE_DIR}/../shared/data/unimal-100/xml/${name}.xml")
     add_test(NAME example.odm_unimal_by_name COMMAND odm_trainer train --unimal ${name}
-      --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_name_out)
+      --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_name_out --overwrite)
     set_tests_properties(example.odm_unimal_by_name PROPERTIES
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
       PASS_REGULAR_EXPRESSION "body unimal:[^ ]*unimal-100/xml/floor-1409-0-12-01-12-30-07.xml")
