@@ -131,7 +131,7 @@ odm_compile_fail(environment_ environment_concept.cpp
 
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
-  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test
+  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test mujoco_worlds_test
                mujoco_gym_constants_test mujoco_mjcf_fuzz_test)
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
       odm_test(${name})
@@ -154,7 +154,7 @@ if(TARGET odm_mujoco)
   if(EXISTS "${ODM_SMOKE_UNIMAL}")
     add_test(NAME example.env_info_unimal COMMAND env_info --unimal ${ODM_SMOKE_UNIMAL} --steps 300)
     set_tests_properties(example.env_info_unimal PROPERTIES
-      PASS_REGULAR_EXPRESSION "K=12 joints, n=52 obs and m=2 actions per joint, x=0 extero, n_s=391, n_a=11")
+      PASS_REGULAR_EXPRESSION "K=12 joints, n=52 obs and m=2 actions per joint, x=1410 extero, n_s=1801, n_a=11")
   endif()
   add_test(NAME example.env_info_rejects_unknown_body COMMAND env_info --body hoper)
   set_tests_properties(example.env_info_rejects_unknown_body PROPERTIES
@@ -196,11 +196,26 @@ if(TARGET odm_trainer AND TARGET odm_mujoco)
   if(EXISTS "${PROJECT_SOURCE_DIR}/data/unimal-100/xml/${name}.xml" OR
      EXISTS "${PROJECT_SOURCE_DIR}/../shared/data/unimal-100/xml/${name}.xml")
     add_test(NAME example.odm_unimal_by_name COMMAND odm_trainer train --unimal ${name}
-      --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_name_out)
+      --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_name_out --overwrite)
     set_tests_properties(example.odm_unimal_by_name PROPERTIES
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
       PASS_REGULAR_EXPRESSION "body unimal:[^ ]*unimal-100/xml/floor-1409-0-12-01-12-30-07.xml")
+    # Its worlds (docs/design/0048): a short run on variable terrain; a setting out of range and a
+    # task for a body without worlds are refused by name.
+    add_test(NAME example.odm_unimal_vt COMMAND odm_trainer train --unimal ${name} --task vt
+      --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_vt_out --overwrite)
+    set_tests_properties(example.odm_unimal_vt PROPERTIES
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
+      PASS_REGULAR_EXPRESSION "body unimal:[^ ]*floor-1409-0-12-01-12-30-07.xml\\|vt")
+    add_test(NAME example.odm_unimal_task_out_of_range COMMAND odm_trainer train --unimal ${name}
+      --task obstacles:count=900)
+    set_tests_properties(example.odm_unimal_task_out_of_range PROPERTIES
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
+      PASS_REGULAR_EXPRESSION "--task: odm::mujoco: world setting obstacles.count = 900 is out of range: must be in \\[0, 500\\]")
   endif()
+  add_test(NAME example.odm_task_needs_unimal COMMAND odm_trainer train --body hopper --task vt)
+  set_tests_properties(example.odm_task_needs_unimal PROPERTIES
+    PASS_REGULAR_EXPRESSION "--task vt: tasks are for Unimal bodies \\(--unimal <file>\\); --body hopper has its own")
 endif()
 
 # The example trainer (examples/trainer, program `odm`): a short run, evaluation of its checkpoint,
