@@ -1,4 +1,4 @@
-// Unimal worlds (docs/design/0048): steps/s of one Unimal body on flat ground, variable terrain
+// Unimal worlds (docs/design/0054): steps/s of one Unimal body on flat ground, variable terrain
 // and obstacles, with the 1410-value height patch in every observation, and what the patch costs.
 //
 // BM_unimal_worlds: each iteration runs one burst of random-action steps (resets, and with them

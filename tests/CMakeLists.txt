@@ -200,7 +200,7 @@ if(TARGET odm_trainer AND TARGET odm_mujoco)
     set_tests_properties(example.odm_unimal_by_name PROPERTIES
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} ENVIRONMENT "ODM_UNIMAL_DIR="
       PASS_REGULAR_EXPRESSION "body unimal:[^ ]*unimal-100/xml/floor-1409-0-12-01-12-30-07.xml")
-    # Its worlds (docs/design/0048): a short run on variable terrain; a setting out of range and a
+    # Its worlds (docs/design/0054): a short run on variable terrain; a setting out of range and a
     # task for a body without worlds are refused by name.
     add_test(NAME example.odm_unimal_vt COMMAND odm_trainer train --unimal ${name} --task vt
       --steps 2048 --envs 1 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_unimal_vt_out --overwrite)

@@ -186,7 +186,7 @@ TEST(ModelBodies, PresetParameterCounts) {
 namespace odm::model {
 namespace {
 
-// The Unimal family as the environments give it since the worlds (docs/design/0048): x = 1410,
+// The Unimal family as the environments give it since the worlds (docs/design/0054): x = 1410,
 // the height patch, on every task. Embed_x (1410 -> e) appears, MLP_s takes one more token of
 // e, and Proj_s predicts the 1410 values too. The differences from x = 0 are checked against
 // the layer sizes counted by hand (weights + biases) for both presets. x = 0 stays the family of

@@ -61,7 +61,7 @@ TEST(Unimal, MorphologyIsPaddedToTwelveLimbs) {
   EXPECT_EQ(mo.act_per_joint, 2);
   EXPECT_EQ(mo.joints * mo.obs_per_joint, 624);  // the paper's n_s for unimal
   EXPECT_EQ(mo.joints * mo.act_per_joint, 24);   // and n_a: the padded slots
-  EXPECT_EQ(mo.extero, 1410);  // the height patch, zeros on flat ground (docs/design/0048)
+  EXPECT_EQ(mo.extero, 1410);  // the height patch, zeros on flat ground (docs/design/0054)
   EXPECT_EQ(mo.flat_action_size(), 3);
   EXPECT_EQ(mo.flat_obs_size(), 3 * 30 + 3 * 11 + 1410);
   EXPECT_EQ(mo.parent[0], -1);

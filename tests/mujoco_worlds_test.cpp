@@ -1,4 +1,4 @@
-// Unimal worlds (docs/design/0048): variable terrain and obstacles drawn per episode from a seed,
+// Unimal worlds (docs/design/0054): variable terrain and obstacles drawn per episode from a seed,
 // the 30 x 47 height patch (x = 1410 on every task), the fall and edge rules on them, settings
 // refused by name, determinism over threads, snapshots, and every Unimal-100 body on both worlds.
 #include "support/allocation_counter.hpp"  // first: it replaces the allocator
@@ -102,7 +102,7 @@ TEST(Worlds, SettingsOutOfRangeAreRefusedByName) {
             "odm::mujoco: world setting obstacles.half_length = 0.5:1:0 is out of range: needs a "
             "positive step");
   EXPECT_EQ(msg("vt:bump_heigth=1"),
-            "odm::mujoco: unknown world setting 'vt.bump_heigth' (docs/design/0048-unimal-worlds.md "
+            "odm::mujoco: unknown world setting 'vt.bump_heigth' (docs/design/0054-unimal-worlds.md "
             "lists them)");
   EXPECT_EQ(msg("vt:step_height=abc"),
             "odm::mujoco: world setting vt.step_height = 'abc' is not a number");

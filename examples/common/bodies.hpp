@@ -81,7 +81,7 @@ inline std::string known_bodies() {
 }
 
 // The body name for --body / --unimal (exactly one of them, or neither: reacher2) and --task
-// (Unimal bodies only: flat, vt or obstacles, optionally with settings, docs/design/0048).
+// (Unimal bodies only: flat, vt or obstacles, optionally with settings, docs/design/0054).
 inline std::string body_name(const std::string& body_flag, const std::string& unimal_flag,
                              const std::string& task_flag = "flat") {
   if (!unimal_flag.empty() && !body_flag.empty())

@@ -287,7 +287,7 @@ inline std::vector<Setting> make_flags() {
       flag("body", "text", "a body name (the list above)", "reacher2", "the body to train; its settings file, if shipped, is applied"),
       flag("unimal", "text", "a path", "(none)", "train on a Unimal MJCF file instead of --body"),
       flag("task", "text", "flat, vt, obstacles (then :name=value,...)", "flat",
-           "a Unimal body's world: flat ground, variable terrain or obstacles, new each episode (docs/design/0048)"),
+           "a Unimal body's world: flat ground, variable terrain or obstacles, new each episode (docs/design/0054)"),
       flag("preset", "choice", "sb3, paper", "sb3", "the defaults under everything else: SB3's PPO or the ODM paper's table"),
       flag("config", "text", "a path", "(none)", "a settings file applied over the body's (key = value lines)"),
       flag("body_settings", "switch", "true, false", "true", "apply the body's shipped settings file"),

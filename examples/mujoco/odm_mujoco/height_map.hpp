@@ -8,7 +8,7 @@
 // terrain.py add_padding). Heights are rounded to 3 decimals, as MetaMorph rounds its map.
 //
 // The generators draw everything from the Rng they are given, in a fixed order, so a world is a
-// function of its seed alone (docs/design/0048). They write into storage sized once per task,
+// function of its seed alone (docs/design/0054). They write into storage sized once per task,
 // so an episode's new world allocates nothing.
 #pragma once
 

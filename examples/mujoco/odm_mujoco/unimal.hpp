@@ -1,5 +1,5 @@
 // Unimal bodies (MetaMorph's Unimal-100 MJCF) on locomotion over flat terrain, variable terrain
-// or obstacles (world_config.hpp, docs/design/0048-unimal-worlds.md), simulated as MetaMorph
+// or obstacles (world_config.hpp, docs/design/0054-unimal-worlds.md), simulated as MetaMorph
 // simulates them (agrimgupta92/metamorph: envs/modules/agent.py, floor.py, tasks/unimal.py,
 // wrappers/hfield.py, config.py; docs/design/0042-bodies-as-published.md).
 //
@@ -127,7 +127,7 @@ inline double vt_elevation(const VtConfig& c) {
 constexpr int kVtHfieldBase = 1;  // m of solid under the height field's lowest point
 // How many flat stretches a VT corridor can have: one per feature that fits, the first and the
 // last. Each is a box (MetaMorph's floor/N segments): a body on a box costs MuJoCo a fraction
-// of what the height field's prisms cost (docs/design/0048).
+// of what the height field's prisms cost (docs/design/0054).
 inline int vt_flat_boxes(const VtConfig& c) {
   const double shortest = 2 * (c.flat_length.lo + std::min(c.bump_length.lo, c.step_length.lo));
   return int(c.length / shortest) + 2;

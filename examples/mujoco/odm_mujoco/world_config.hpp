@@ -1,6 +1,6 @@
 // The worlds a Unimal body can walk in, and every parameter that shapes them: MetaMorph's three
 // tasks (agrimgupta92/metamorph config.py, configs/ft.yaml, configs/obstacle.yaml,
-// envs/modules/terrain.py and objects.py; docs/design/0048-unimal-worlds.md).
+// envs/modules/terrain.py and objects.py; docs/design/0054-unimal-worlds.md).
 //
 //   flat       the flat-terrain floor (what unimal.hpp loaded before worlds existed)
 //   vt         variable terrain: a corridor of flat stretches and height-field features (sine
@@ -73,7 +73,7 @@ struct VtConfig {
   double length = 50;       // m along x: 2 x TERRAIN.SIZE[0]
   double half_width = 20;   // m: TERRAIN.SIZE[1]; the corridor spans y in [-20, 20]
   double start_flat = 2;    // half-length of the first flat stretch (TERRAIN.START_FLAT)
-  ValueRange flat_length{1, 3, 1};    // flat stretches between features (ours: 0048)
+  ValueRange flat_length{1, 3, 1};    // flat stretches between features (ours: 0054)
   bool bumps = true, steps = true, rugged = true;  // TERRAIN.TYPES
   ValueRange bump_length{4, 8, 4};    // HFIELD_LENGTH_RANGE, for bumps and rugged squares
   ValueRange bump_height{0.6, 1.2, 0.1};  // CURVE_HEIGHT_RANGE: one sine bump, 0 to this
@@ -95,7 +95,7 @@ struct ObstacleConfig {
   int count = 50;           // OBJECT.NUM_OBSTACLES
   ValueRange half_length{0.5, 1.0, 0.1};  // OBSTACLE_LEN_RANGE: a box's half size along x
   ValueRange half_width_box{0.5, 1.0, 0.1};  // OBSTACLE_WIDTH_RANGE: along y
-  double height = 2;        // m above the ground (ours; 0048: MetaMorph's map reads 2)
+  double height = 2;        // m above the ground (ours; 0054: MetaMorph's map reads 2)
   double end_margin = 6;    // m kept free at each end (PLACEMENT_BUFFER_LEN 3 x 2, as placed)
   int tries = 10;           // placements tried per box (place_on_grid); a box that finds none
                             // is left out, as MetaMorph leaves it out
@@ -251,7 +251,7 @@ inline void set_world_field(WorldConfig& c, std::string_view field, std::string_
   else if (field == "obstacles.edge_margin") o.edge_margin = number(text);
   else
     throw ValueError("odm::mujoco: unknown world setting '" + f +
-                     "' (docs/design/0048-unimal-worlds.md lists them)");
+                     "' (docs/design/0054-unimal-worlds.md lists them)");
 }
 
 // A task name with optional settings: "vt", "vt:bump_height=0.6:1.2:0.1,steps=0". Field names
