@@ -28,6 +28,13 @@ if(TARGET odm_mujoco)
   target_link_libraries(odm_trainer PRIVATE odm_mujoco)
   target_compile_definitions(odm_trainer PRIVATE ODM_EXAMPLES_MUJOCO)
 endif()
+# odm collect and odm dataset: datasets through odm::hdf5, in a translation unit of their own
+# (compiled beside main.cpp, not into it). Without HDF5 they say what they lack.
+if(TARGET odm_hdf5)
+  target_sources(odm_trainer PRIVATE trainer/collect_command.cpp)
+  target_link_libraries(odm_trainer PRIVATE odm_hdf5)
+  target_compile_definitions(odm_trainer PRIVATE ODM_EXAMPLES_HDF5)
+endif()
 # odm render: MuJoCo's renderer in an OSMesa (software OpenGL) context, headless. Optional: without
 # OSMesa the trainer builds and `odm render` says what it lacks (docs/design/0065).
 option(ODM_BUILD_RENDER "Build odm render when MuJoCo and OSMesa are found" ON)

@@ -416,6 +416,44 @@ if(TARGET odm_trainer)
   endif()
 endif()
 
+# odm collect and odm dataset (odm::hdf5): a tiny collection end to end, killed and resumed to
+# byte-identical files, odm dataset info against the collection's summary, and the refusals.
+if(TARGET odm_trainer AND TARGET odm_hdf5)
+  add_test(NAME example.odm_collect_and_resume
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/collect_and_resume.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_out reacher2)
+  set_tests_properties(example.odm_collect_and_resume PROPERTIES
+    PASS_REGULAR_EXPRESSION "collect and resume: ok" TIMEOUT 300)
+  foreach(case
+      "unknown_body|collect --body hoper --out ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_never|--body: unknown body 'hoper' \\(known: "
+      "level_steps_zero|collect --level-steps 0|--level-steps: '0' is not a whole number in \\[1, 1000000000\\]"
+      "level_steps_huge|collect --level-steps 2e9|--level-steps: '2e9' is not a whole number in \\[1, 1000000000\\]"
+      "snapshot_episodes|collect --snapshot-episodes 0|--snapshot-episodes: '0' is not a whole number in \\[1, 10000\\]"
+      "no_snapshot_before_the_end|collect --steps 4096 --snapshot-every 5000|--snapshot-every 5000: the pioneer's first snapshot would be at step 6144, not before its last step 4096"
+      "resume_nothing|collect --resume ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_nowhere|--resume .*odm_collect_nowhere: no collection there \\(no collect.txt\\)"
+      "resume_and_overwrite|collect --resume ${CMAKE_CURRENT_BINARY_DIR} --overwrite|--resume and --overwrite contradict"
+      "collect_flag_in_train|train --level-steps 5|--level-steps is a setting of odm collect, not of this command"
+      "dataset_no_file|dataset info ${CMAKE_CURRENT_BINARY_DIR}/no-such.hdf5|odm dataset: no file '.*no-such.hdf5'"
+      "dataset_not_hdf5|dataset info ${PROJECT_SOURCE_DIR}/README.md|README.md: not a readable HDF5 file"
+      "dataset_subcommand|dataset list|odm dataset: unknown subcommand 'list' \\(known: info\\)"
+      "dataset_needs_file|dataset info|odm dataset: info: needs a FILE")
+    string(REPLACE "|" ";" parts "${case}")
+    list(GET parts 0 name)
+    list(GET parts 1 args)
+    list(GET parts 2 message)
+    separate_arguments(args)
+    add_test(NAME example.odm_collect_rejects_${name} COMMAND odm_trainer ${args})
+    set_tests_properties(example.odm_collect_rejects_${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
+  endforeach()
+  if(TARGET odm_mujoco)  # hopper, tiny: every level written, medium-expert = medium + expert
+    add_test(NAME example.odm_collect_hopper_tiny
+      COMMAND odm_trainer collect --body hopper --steps 8192 --level-steps 2000 --snapshot-every 4096
+        --snapshot-episodes 2 --overwrite --out ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_hopper_out)
+    set_tests_properties(example.odm_collect_hopper_tiny PROPERTIES
+      PASS_REGULAR_EXPRESSION "\\| medium-replay \\| 4096 \\| [0-9]+ \\|.*\\| medium-expert \\| 4000 \\|" TIMEOUT 120)
+  endif()
+endif()
+
 # The ODM model (issue 13): small executables, the model's TUs compile slowly.
 odm_test(model_gradient_test)
 odm_test(model_masking_test)

@@ -277,20 +277,31 @@ inline std::vector<Setting> make_flags() {
     s.scope = Scope::flag_only;
     return s;
   };
+  auto collect = [&](std::string name, std::string type, std::string allowed, std::string dflt, std::string help) {
+    Setting s = flag(std::move(name), std::move(type), std::move(allowed), std::move(dflt), std::move(help));
+    s.group = "collect";
+    return s;
+  };
   return {
       flag("body", "text", "a body name (the list above)", "reacher2", "the body to train; its settings file, if shipped, is applied"),
       flag("unimal", "text", "a path", "(none)", "train on a Unimal MJCF file instead of --body"),
       flag("preset", "choice", "sb3, paper", "sb3", "the defaults under everything else: SB3's PPO or the ODM paper's table"),
       flag("config", "text", "a path", "(none)", "a settings file applied over the body's (key = value lines)"),
       flag("body_settings", "switch", "true, false", "true", "apply the body's shipped settings file"),
-      flag("out", "text", "a path", "runs/<body>", "the run directory"),
-      flag("resume", "text", "a path", "(none)", "continue the run of this checkpoint, bit for bit"),
+      flag("out", "text", "a path", "runs/<body>", "the run directory (odm collect: the collection's folder, default runs/pioneers/<body>)"),
+      flag("resume", "text", "a path", "(none)", "continue the run of this checkpoint, bit for bit (odm collect: the collection folder to continue)"),
       flag("algo", "choice", "ppo", "ppo", "the algorithm"),
       flag("list_settings", "switch", "", "", "print every setting's value in effect and where it came from, then exit"),
       flag("overwrite", "switch", "true, false", "false", "replace the run already in --out (without it, such a run is refused)"),
       flag("help", "switch", "", "", "print this help"),
       flag("help_markdown", "switch", "", "", "print this table as Markdown (docs/trainer.md)"),
       flag("debug_inject_nan", "integer", "[0, 1e12]", "0", "set a parameter to NaN after this iteration (tests the fault path)"),
+      // odm collect only (examples/trainer/collect_command.hpp): odm train refuses them.
+      collect("level_steps", "integer", "[1, 1e9]", "1000000", "steps in each of the expert, medium and random levels (D4RL: 1M)"),
+      collect("snapshot_every", "integer", "[1, 1e10]", "20000", "pioneer steps between kept policy snapshots, the medium level's candidates"),
+      collect("snapshot_episodes", "integer", "[1, 10000]", "10", "stochastic episodes evaluating each snapshot and the final policy"),
+      collect("minari", "switch", "true, false", "false", "also write each level in Minari's layout (<out>/minari/<level>/data/main_data.hdf5)"),
+      collect("debug_kill_at", "integer", "[0, 1e12]", "0", "end the process at once, as kill -9 would, at this numbered point (tests --resume)"),
   };
 }
 

@@ -45,7 +45,8 @@ inline bool is_switch_value(const std::string& v) {
   return v == "true" || v == "false" || v == "1" || v == "0";
 }
 
-inline TrainCommandLine parse_train_command_line(int argc, char** argv) {
+// collect: the command is odm collect, which also takes the "collect" group's flags.
+inline TrainCommandLine parse_train_command_line(int argc, char** argv, bool collect = false) {
   TrainCommandLine cl;
   std::map<std::string, std::string> seen;  // name -> as written
   for (int i = 1; i < argc; ++i) {
@@ -87,6 +88,8 @@ inline TrainCommandLine parse_train_command_line(int argc, char** argv) {
       cl.help = true;
       continue;
     }
+    if (s->group == "collect" && !collect)
+      throw std::invalid_argument("--" + printable(written) + " is a setting of odm collect, not of this command");
     if (s->scope == Scope::flag_only) {
       if (s->type == "switch" && !is_switch_value(value))
         throw std::invalid_argument("--" + printable(written) + ": '" + printable(value) + "' is not true or false");
@@ -123,7 +126,7 @@ inline std::string flag_name(const std::string& name) {
   return "--" + f;
 }
 inline const std::vector<std::string>& groups() {
-  static const std::vector<std::string> g = {"command line", "run", "evaluation", "ppo", "policy"};
+  static const std::vector<std::string> g = {"command line", "run", "evaluation", "ppo", "policy", "collect"};
   return g;
 }
 }  // namespace detail
@@ -139,7 +142,7 @@ inline std::string train_help(const std::string& bodies) {
       "odm train --body hopper --list-settings shows each value in effect and where it came from.\n\n"
       "bodies: " + bodies + "\n";
   for (const auto& g : detail::groups()) {
-    out += "\n" + g + ":\n";
+    out += "\n" + g + (g == "collect" ? " (odm collect only: the pioneer's datasets)" : "") + ":\n";
     for (const auto& s : settings_table()) {
       if (s.group != g) continue;
       std::string head = "  " + detail::flag_name(s.name);
@@ -177,7 +180,8 @@ inline std::string train_reference_markdown() {
       "comments). Flags are `--name value`, `--name=value`, or a switch alone (`--keep-checkpoints`);\n"
       "`-` and `_` are the same in names; the aliases are SB3's and rl-baselines3-zoo's names.\n";
   for (const auto& g : detail::groups()) {
-    out += "\n## " + g + "\n\n| setting | type | default | allowed | aliases | meaning |\n|---|---|---|---|---|---|\n";
+    out += "\n## " + g + (g == "collect" ? " (`odm collect` only: the pioneer's datasets, docs/datasets.md)" : "") +
+           "\n\n| setting | type | default | allowed | aliases | meaning |\n|---|---|---|---|---|---|\n";
     for (const auto& s : settings_table()) {
       if (s.group != g) continue;
       std::string aliases;

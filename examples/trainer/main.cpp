@@ -29,6 +29,7 @@
 #include "../common/cli.hpp"
 #include "../common/settings.hpp"
 #include "body_settings.hpp"
+#include "collect_command.hpp"
 #include "command_line.hpp"
 #include "eval_command.hpp"
 #include "render_command.hpp"
@@ -391,14 +392,18 @@ int main(int argc, char** argv) {
                 "usage: odm <command> [--flag value ...]\n"
                 "  train   train with PPO (odm train --help)\n"
                 "  eval    evaluate a checkpoint or the Random baseline (odm eval --help)\n"
-                "  render  pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n");
+                "  render  pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n"
+                "  collect a pioneer and its D4RL levels of data (odm collect --help)\n"
+                "  dataset a dataset file's statistics (odm dataset info FILE)\n");
     return command.empty() ? 2 : 0;
   }
   try {
     if (command == "train") return train(argc - 1, argv + 1);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
     if (command == "render") return examples::render(argc - 1, argv + 1);
-    std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval, render)\n", printable(command).c_str());
+    if (command == "collect") return examples::collect(argc - 1, argv + 1);
+    if (command == "dataset") return examples::dataset_command(argc - 1, argv + 1);
+    std::fprintf(stderr, "odm: unknown command '%s' (known: train, eval, render, collect, dataset)\n", printable(command).c_str());
     return 2;
   } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1
     std::fprintf(stderr, "odm %s: %s\n", command.c_str(), e.what());

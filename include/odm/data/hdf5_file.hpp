@@ -103,7 +103,11 @@ struct File {
     Handle fapl = check(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, path, "H5Pcreate");
     check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110), path,
           "cannot select the 1.10 file format");
-    f.id = check(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose, path,
+    // No modification times in object headers (here the root group's; groups and datasets below
+    // likewise): the same data make the same bytes, so a rerun's file compares equal to cmp.
+    Handle fcpl = check(H5Pcreate(H5P_FILE_CREATE), H5Pclose, path, "H5Pcreate");
+    check(H5Pset_obj_track_times(fcpl.get(), 0), path, "H5Pset_obj_track_times");
+    f.id = check(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose, path,
                  "cannot create the file");
     return f;
   }
@@ -352,6 +356,13 @@ inline std::string read_text(const File& f, hid_t loc, Node node, const std::str
 }
 
 // Writing. Datasets get intermediate groups as needed; arrays are chunked with Fletcher-32.
+inline Handle create_group(const File& f, hid_t loc, const std::string& name) {
+  Handle gcpl = check(H5Pcreate(H5P_GROUP_CREATE), H5Pclose, f.path, "H5Pcreate");
+  check(H5Pset_obj_track_times(gcpl.get(), 0), f.path, "H5Pset_obj_track_times");
+  return check(H5Gcreate2(loc, name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose,
+               f.path, "cannot create group '" + name + "'");
+}
+
 namespace detail {
 
 inline Handle create_node(const File& f, hid_t loc, Node node, const std::string& name,
@@ -363,9 +374,12 @@ inline Handle create_node(const File& f, hid_t loc, Node node, const std::string
   if (node == Node::attribute)
     return check(H5Acreate2(loc, name.c_str(), type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
                  H5Aclose, f.path, "cannot create attribute '" + name + "'");
+  // Intermediate groups made here rather than by HDF5, which would give them timestamps.
+  for (std::size_t pos = name.find('/'); pos != std::string::npos; pos = name.find('/', pos + 1))
+    if (!exists(loc, name.substr(0, pos))) create_group(f, loc, name.substr(0, pos));
   Handle lcpl = check(H5Pcreate(H5P_LINK_CREATE), H5Pclose, f.path, "H5Pcreate");
-  check(H5Pset_create_intermediate_group(lcpl.get(), 1), f.path, "H5Pset_create_intermediate_group");
   Handle dcpl = check(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, f.path, "H5Pcreate");
+  check(H5Pset_obj_track_times(dcpl.get(), 0), f.path, "H5Pset_obj_track_times");
   hsize_t count = 1;
   for (hsize_t d : dims) count *= d;
   if (!dims.empty() && count > 0) {
@@ -435,10 +449,6 @@ inline void write_text(const File& f, hid_t loc, Node node, const std::string& n
   detail::write_raw(f, loc, node, name, t.get(), t.get(), {}, padded.data());
 }
 
-inline Handle create_group(const File& f, hid_t loc, const std::string& name) {
-  return check(H5Gcreate2(loc, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
-               f.path, "cannot create group '" + name + "'");
-}
 
 inline Handle open_group(const File& f, hid_t loc, const std::string& name, const std::string& key) {
   if (!exists(loc, name)) throw ValueError(f.path + ": missing group '" + key + "'");

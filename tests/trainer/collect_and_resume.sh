@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# odm collect end to end at a tiny size, and its resume: a collection ended abruptly (as kill -9
+# does: --debug-kill-at at numbered points in the pioneer's training, between its snapshot and its
+# checkpoint, halfway through a level, between levels; then a real kill -9 and a real Ctrl-C at
+# whatever moment they land) and continued with --resume ends with byte-identical files to an
+# uninterrupted collection's: every level in both layouts, the snapshots' evaluations.
+# `odm dataset info` is checked against the summary the collection printed.
+# Usage: collect_and_resume.sh <path to odm> <scratch dir> [body]
+set -euo pipefail
+set -m  # job control: the background run gets SIGINT as a user's would
+odm="$1"
+dir="$2"
+body="${3:-reacher2}"
+rm -rf "$dir"
+mkdir -p "$dir"
+# 8 iterations of 2 x 256 steps, a snapshot every 1024 steps (each second iteration), 1500-step levels.
+args=(--body "$body" --steps 4096 --steps-per-env 256 --envs 2 --level-steps 1500 --snapshot-every 1024
+      --snapshot-episodes 4 --minari)
+files="random.hdf5 medium.hdf5 medium-replay.hdf5 expert.hdf5 medium-expert.hdf5 snapshots.csv
+       minari/random/data/main_data.hdf5 minari/medium/data/main_data.hdf5
+       minari/medium-replay/data/main_data.hdf5 minari/expert/data/main_data.hdf5
+       minari/medium-expert/data/main_data.hdf5"
+same() {  # same <collection a> <collection b> <what>
+  for f in $files; do
+    cmp "$1/$f" "$2/$f" || { echo "$3: $f differs from the uninterrupted collection's"; exit 1; }
+  done
+}
+
+"$odm" collect "${args[@]}" --out "$dir/full" > "$dir/full.log" 2>&1 || { cat "$dir/full.log"; exit 1; }
+for level in random medium medium-replay expert medium-expert; do
+  [ -f "$dir/full/$level.hdf5" ] || { echo "no $level.hdf5"; exit 1; }
+done
+grep -q '^| medium-replay | ' "$dir/full/summary.txt" || { echo "no summary table"; exit 1; }
+
+# odm dataset info agrees with the summary: samples, episodes, return, length.
+"$odm" dataset info "$dir/full/medium.hdf5" > "$dir/info.txt"
+cat "$dir/info.txt"
+row=$(grep '^| medium | ' "$dir/full/summary.txt")
+samples=$(echo "$row" | cut -d'|' -f3 | tr -d ' ')
+episodes=$(echo "$row" | cut -d'|' -f4 | tr -d ' ')
+ret=$(echo "$row" | cut -d'|' -f5 | sed 's/^ *//; s/ *$//')
+len=$(echo "$row" | cut -d'|' -f6 | sed 's/^ *//; s/ *$//')
+grep -qx "samples: $samples" "$dir/info.txt" || { echo "info: samples differ from the summary's $samples"; exit 1; }
+grep -qx "episodes: $episodes" "$dir/info.txt" || { echo "info: episodes differ from the summary's $episodes"; exit 1; }
+grep -qx "return: $ret" "$dir/info.txt" || { echo "info: return differs from the summary's $ret"; exit 1; }
+grep -qx "length: $len" "$dir/info.txt" || { echo "info: length differs from the summary's $len"; exit 1; }
+grep -q "^body: [^ ]* (K [0-9]*, n [0-9]*, m [0-9]*, x [0-9]*; n_s [0-9]*, n_a [0-9]*) (from the file)" "$dir/info.txt" || { echo "info: no body line"; exit 1; }
+grep -q "^pioneer: odm collect medium: PPO-MLP pioneer" "$dir/info.txt" || { echo "info: no pioneer line"; exit 1; }
+[ "$samples" = 1500 ] || { echo "medium has $samples samples, asked for 1500"; exit 1; }
+# The Minari copy holds the same data: the same digest and statistics.
+"$odm" dataset info "$dir/full/minari/medium/data/main_data.hdf5" > "$dir/info_minari.txt"
+diff <(grep -v '^file:\|^layout:' "$dir/info.txt") <(grep -v '^file:\|^layout:' "$dir/info_minari.txt") ||
+  { echo "the Minari file's data differ from the D4RL file's"; exit 1; }
+
+# Ended abruptly at point k (see collect_command.cpp's kill_point), then resumed; for reacher2's 8
+# iterations: 1-12 the pioneer (iterations, snapshots), then halfway/after each level.
+for k in 1 2 6 12 13 14 17 19 20; do
+  out="$dir/kill$k"
+  status=0
+  "$odm" collect "${args[@]}" --out "$out" --debug-kill-at "$k" > "$out.log" 2>&1 || status=$?
+  [ "$status" -eq 137 ] || { cat "$out.log"; echo "kill point $k: expected status 137, got $status"; exit 1; }
+  "$odm" collect "${args[@]}" --resume "$out" > "$out.resume.log" 2>&1 || { cat "$out.resume.log"; exit 1; }
+  same "$out" "$dir/full" "killed at point $k and resumed"
+done
+# Killed twice, resumed twice.
+out="$dir/twice"
+"$odm" collect "${args[@]}" --out "$out" --debug-kill-at 5 > /dev/null 2>&1 || true
+"$odm" collect "${args[@]}" --resume "$out" --debug-kill-at 9 > /dev/null 2>&1 || true
+"$odm" collect "${args[@]}" --resume "$out" > "$out.log" 2>&1 || { cat "$out.log"; exit 1; }
+same "$out" "$dir/full" "killed twice"
+
+# A real kill -9 and a real Ctrl-C, at whatever moment they land, on a longer pioneer.
+long=(--body "$body" --steps 65536 --steps-per-env 256 --envs 2 --level-steps 20000 --snapshot-every 4096
+      --snapshot-episodes 4)
+"$odm" collect "${long[@]}" --out "$dir/long" > "$dir/long.log" 2>&1
+for sig in KILL INT; do
+  out="$dir/sig$sig"
+  "$odm" collect "${long[@]}" --out "$out" > "$out.log" 2>&1 &
+  pid=$!
+  for _ in $(seq 1 400); do  # until the pioneer has a few rollouts
+    [ "$(ls "$out/pioneer" 2>/dev/null | grep -c '^rollout-')" -ge 4 ] && break
+    sleep 0.02
+  done
+  kill -"$sig" "$pid"
+  status=0
+  wait "$pid" || status=$?
+  echo "SIG$sig: status $status"
+  [ "$status" -ne 0 ] || echo "(SIG$sig landed after the collection had finished)"
+  if [ "$sig" = INT ] && [ "$status" -ne 0 ]; then
+    [ "$status" -eq 130 ] || { cat "$out.log"; echo "Ctrl-C: expected status 130, got $status"; exit 1; }
+    grep -q "continue with --resume" "$out.log" || { echo "Ctrl-C: no 'continue with --resume' line"; exit 1; }
+  fi
+  "$odm" collect "${long[@]}" --resume "$out" > "$out.resume.log" 2>&1 || { cat "$out.resume.log"; exit 1; }
+  for f in random.hdf5 medium.hdf5 medium-replay.hdf5 expert.hdf5 medium-expert.hdf5 snapshots.csv; do
+    cmp "$out/$f" "$dir/long/$f" || { echo "SIG$sig and resume: $f differs"; exit 1; }
+  done
+done
+
+# Refusals: an existing collection without --resume or --overwrite; a resume with other sizes.
+if "$odm" collect "${args[@]}" --out "$dir/full" > "$dir/refuse.log" 2>&1; then echo "reused a collection silently"; exit 1; fi
+grep -q "already holds a collection; continue it with --resume" "$dir/refuse.log" || { cat "$dir/refuse.log"; exit 1; }
+if "$odm" collect "${args[@]/1500/1600}" --resume "$dir/full" > "$dir/refuse2.log" 2>&1; then
+  echo "resumed with other sizes"; exit 1
+fi
+grep -q "the collection was started with 'level_steps = 1500', this command says 'level_steps = 1600'" "$dir/refuse2.log" ||
+  { cat "$dir/refuse2.log"; exit 1; }
+"$odm" collect "${args[@]}" --out "$dir/full" --overwrite > "$dir/overwrite.log" 2>&1 || { cat "$dir/overwrite.log"; exit 1; }
+same "$dir/full" "$dir/kill1" "overwritten"
+echo "collect and resume: ok"
