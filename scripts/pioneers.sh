@@ -80,7 +80,8 @@ run_one() {  # run_one <name> <odm collect args...>
 }
 
 for b in $bodies; do
-  run_one "$b" --body "$b" --level-steps "$level_steps" ${steps:+--steps "$steps"} "${extra[@]}"
+  # --threads 2: both cores for every pioneer (halfcheetah's file trains one copy: its kernels use them)
+  run_one "$b" --body "$b" --level-steps "$level_steps" --threads 2 ${steps:+--steps "$steps"} "${extra[@]}"
 done
 if [ "${#unimals[@]}" -gt 0 ]; then
   per_body=$(( (1638400 + unimal_count - 1) / unimal_count ))

@@ -416,8 +416,7 @@ class Collection {
       }
       if (stop.requested()) {
         save();
-        std::printf("stopped by %s at pioneer step %ld; continue with --resume %s\n", stop.name(),
-                    ppo.timesteps(), p_.out.c_str());
+        std::printf("stopped by %s at pioneer step %ld (checkpoint saved)\n", stop.name(), ppo.timesteps());
         throw Stopped{stop.signal()};
       }
       io::write_file_atomically(done, std::to_string(ppo.timesteps()) + "\n");
@@ -706,7 +705,8 @@ int collect(int argc, char** argv) {
       Collection<E> c(b, plan);
       return c.run();
     });
-  } catch (const Stopped& s) {
+  } catch (const Stopped& s) {  // whatever was finished is kept; a half-made level is not
+    std::printf("odm collect: stopped by a signal; continue with --resume %s\n", plan.out.c_str());
     return 128 + s.signal;
   }
 }
