@@ -52,6 +52,27 @@ grep -q "^pioneer: odm collect medium: PPO-MLP pioneer" "$dir/info.txt" || { ech
 diff <(grep -v '^file:\|^layout:' "$dir/info.txt") <(grep -v '^file:\|^layout:' "$dir/info_minari.txt") ||
   { echo "the Minari file's data differ from the D4RL file's"; exit 1; }
 
+# A file in D4RL's own layout without odm's metadata (as h5py writes one; skipped without h5py)
+# reads with the body given: the same data, digest included.
+if /usr/bin/python3 -c 'import h5py' 2> /dev/null; then
+  /usr/bin/python3 - "$dir/full/medium.hdf5" "$dir/plain.hdf5" <<'PY'
+import sys, h5py
+with h5py.File(sys.argv[1], "r") as src, h5py.File(sys.argv[2], "w") as dst:
+    for key in ("observations", "actions", "rewards", "terminals", "timeouts", "next_observations"):
+        dst[key] = src[key][()]
+PY
+  if "$odm" dataset info "$dir/plain.hdf5" > "$dir/plain.log" 2>&1; then echo "read a file without a body"; exit 1; fi
+  grep -q "the file has no body" "$dir/plain.log" || { cat "$dir/plain.log"; exit 1; }
+  "$odm" dataset info "$dir/plain.hdf5" --body "$body" > "$dir/info_plain.txt"
+  grep -q "^pioneer: (not recorded)" "$dir/info_plain.txt" || { echo "plain file: pioneer line"; exit 1; }
+  grep -q "(given)$" "$dir/info_plain.txt" || { echo "plain file: the body is not the given one"; exit 1; }
+  diff <(grep '^samples\|^episodes\|^return\|^length\|^digest' "$dir/info.txt") \
+       <(grep '^samples\|^episodes\|^return\|^length\|^digest' "$dir/info_plain.txt") ||
+    { echo "the plain D4RL file reads differently"; exit 1; }
+else
+  echo "(h5py not importable: the plain D4RL-layout check is skipped)"
+fi
+
 # Ended abruptly at point k (see collect_command.cpp's kill_point), then resumed; for reacher2's 8
 # iterations: 1-12 the pioneer (iterations, snapshots), then halfway/after each level.
 for k in 1 2 6 12 13 14 17 19 20; do
