@@ -24,6 +24,10 @@
 
 namespace odm::ad {
 
+// What a graph is for. A forward-only graph (acting, evaluation) keeps no adjoints: its slots get
+// no gradient storage, nodes skip the scratch only backward reads, and backward() is refused.
+enum class GraphMode : unsigned char { training, forward_only };
+
 struct BackwardOptions {
   // Add this pass's gradient to the parameters' gradients instead of overwriting them
   // (accumulating over micro-batches).
@@ -36,6 +40,7 @@ class Graph {
   using Scalar = S;
 
   Graph() = default;
+  explicit Graph(GraphMode mode) : mode_(mode) {}
   Graph(const Graph&) = delete;
   Graph& operator=(const Graph&) = delete;
 
@@ -47,6 +52,9 @@ class Graph {
     if (rows < 0 || cols < 0) throw_shape("odm::ad::Graph::input", "negative size");
     if (mode == GradMode::overwrite)
       throw UsageError("odm::ad::Graph::input: inputs keep or drop gradients; use a Param");
+    if (mode != GradMode::none && forward_only())
+      throw UsageError("odm::ad::Graph::input: a forward-only graph keeps no gradients" +
+                       (name.empty() ? std::string() : " (input '" + name + "')"));
     Slot<S>* s = new_slot(rows, cols, SlotKind::input, std::move(name));
     s->mode = mode;
     s->fresh = false;
@@ -115,6 +123,8 @@ class Graph {
     run_backward(out, [&](auto g) { g = seed.derived().array().template cast<S>(); }, options);
   }
 
+  GraphMode mode() const { return mode_; }
+  bool forward_only() const { return mode_ == GraphMode::forward_only; }
   std::size_t statements() const { return statements_.size(); }
   std::size_t bytes_reserved() const { return arena_.bytes_reserved(); }
 
@@ -178,7 +188,7 @@ class Graph {
     Slot<S>& s = slots_.emplace_back();
     const auto n = static_cast<std::size_t>(rows * cols);
     s.value = arena_.allocate<S>(n);
-    s.grad = arena_.allocate<S>(n);
+    s.grad = forward_only() ? nullptr : arena_.allocate<S>(n);
     s.rows = rows;
     s.cols = cols;
     s.kind = kind;
@@ -191,6 +201,8 @@ class Graph {
   template <class Seed>
   void run_backward(const Var<S>& out, Seed&& write_seed, BackwardOptions options) {
     if (!out.valid()) throw UsageError("odm::ad::Graph::backward: the output Var is empty");
+    if (forward_only())
+      throw UsageError("odm::ad::Graph::backward: this graph was built forward-only (no adjoints)");
     Slot<S>* o = out.slot();
     const auto it = std::find(producer_.begin(), producer_.end(), o);
     if (it == producer_.end())
@@ -218,6 +230,7 @@ class Graph {
     }
   }
 
+  GraphMode mode_ = GraphMode::training;
   Arena arena_;
   std::deque<Slot<S>> slots_;  // deque: slots keep their address as the graph grows
   std::vector<std::unique_ptr<StatementBase>> statements_;

@@ -177,7 +177,7 @@ class OdmModel {
     if (window > config_.window)
       throw ValueError("odm::model::OdmModel::build: window " + std::to_string(window) +
                        " exceeds the model's T_w = " + std::to_string(config_.window));
-    const Index e = config_.width, K = body.family.joints, B = batch, T = window, BT = B * T;
+    const Index B = batch, T = window, BT = B * T;
     const bool interleaved = config_.layout == Layout::interleaved;
     const Index p = prompt_ ? 1 : 0;
     OdmNetwork<S> net;
@@ -186,93 +186,15 @@ class OdmModel {
     net.sequence = interleaved ? p + 1 + 2 * T : p + T;
     const Index L = net.sequence;
 
-    // Data inputs, and the body's constant masks.
-    net.observations = g.input(BT * K, body.family.obs_per_joint, ad::GradMode::none, "observations");
-    if (body.family.extero > 0)
-      net.exteroception = g.input(BT, body.family.extero, ad::GradMode::none, "exteroception");
-    net.previous_actions =
-        g.input(BT * K, body.family.act_per_joint, ad::GradMode::none, "previous_actions");
-    ad::Mask obs_keys = g.mask(BT, K), act_keys = g.mask(BT, K);
-    auto obs_present = g.input(BT * K, 1, ad::GradMode::none, "joint_has_observations");
-    auto act_present = g.input(BT * K, 1, ad::GradMode::none, "joint_has_actions");
-    auto state_cells = g.input(1, body.family.state_width(), ad::GradMode::none, "state_cells");
-    auto action_cells = g.input(1, body.family.action_width(), ad::GradMode::none, "action_cells");
-    {
-      RowMatrix<bool> ok(BT, K), ak(BT, K);
-      for (Index k = 0; k < K; ++k) {
-        ok.col(k).setConstant(morphology.obs_mask.row(k).any());
-        ak.col(k).setConstant(morphology.act_mask.row(k).any());
-      }
-      obs_keys.assign(ok), act_keys.assign(ak);
-      for (Index r = 0; r < BT * K; ++r) {
-        obs_present.value()(r, 0) = ok(0, r % K) ? S(1) : S(0);
-        act_present.value()(r, 0) = ak(0, r % K) ? S(1) : S(0);
-      }
-      const Index n = body.family.obs_per_joint, m = body.family.act_per_joint;
-      for (Index k = 0; k < K; ++k) {
-        for (Index f = 0; f < n; ++f) state_cells.value()(0, k * n + f) = morphology.obs_mask(k, f);
-        for (Index s = 0; s < m; ++s) action_cells.value()(0, k * m + s) = morphology.act_mask(k, s);
-      }
-      for (Index x = 0; x < body.family.extero; ++x) state_cells.value()(0, K * n + x) = S(1);
-    }
-    ad::Indices joint_ids = g.indices(BT * K);
-    for (Index r = 0; r < BT * K; ++r) joint_ids.mutable_data()[r] = r % K;
-
-    // Joint tokens through the shared encoder; padded joints are keys of no one and are zeroed
-    // before the step MLPs read them.
-    const nn::AttentionContext joints_obs{BT, false, obs_keys}, joints_act{BT, false, act_keys};
-    auto o_e = g.let(body.embed_o(g, net.observations) + body.joint_position(joint_ids));
-    auto o_p = morphology_encoder_(g, o_e, joints_obs);
-    auto a_e = g.let(body.embed_a(g, net.previous_actions) + body.joint_position(joint_ids));
-    auto a_p = morphology_encoder_(g, a_e, joints_act);
-    auto o_z = g.let(ad::mul(o_p, ad::broadcast_cols(obs_present, e)));
-    auto a_z = g.let(ad::mul(a_p, ad::broadcast_cols(act_present, e)));
-
+    const StepTokens tokens = encode_steps(g, body, morphology, BT);
+    net.observations = tokens.observations;
+    net.exteroception = tokens.exteroception;
+    net.previous_actions = tokens.previous_actions;
     net.state_timesteps = g.indices(BT);
     net.action_timesteps = g.indices(BT);
-    ad::Var<S> s_in = body.embed_x
-                          ? g.let(ad::concat_cols(ad::merge_rows(o_z, K),
-                                                  (*body.embed_x)(g, net.exteroception)))
-                          : g.let(ad::merge_rows(o_z, K));
-    auto s_tok = g.let(body.state_token(g, s_in) + timestep_(net.state_timesteps));
-    auto a_tok = g.let(body.action_token(g, g.let(ad::merge_rows(a_z, K))) +
-                       timestep_(net.action_timesteps));
-
-    // The token sequence, B sequences of L rows, assembled by one gather from the parts.
-    ad::Indices order = g.indices(B * L);
-    ad::Var<S> seq;
-    {
-      std::vector<Index> ord(std::size_t(B * L));
-      for (Index b = 0; b < B; ++b) {
-        Index* row = ord.data() + b * L;
-        if (p) row[0] = b;  // prompt rows come first in the parts
-        if (interleaved) {
-          row[p] = p * B + b;  // BOS
-          for (Index h = 0; h < T; ++h) {
-            row[p + 1 + 2 * h] = (p + 1) * B + b * T + h;           // a_{h-1}
-            row[p + 2 + 2 * h] = (p + 1) * B + BT + b * T + h;      // s_h
-          }
-        } else {
-          for (Index h = 0; h < T; ++h) row[p + h] = p * B + b * T + h;
-        }
-      }
-      order.assign(Eigen::Map<const Eigen::Matrix<Index, Eigen::Dynamic, 1>>(ord.data(), B * L));
-      ad::Var<S> prompt_rows;
-      if (prompt_) {
-        auto d = g.input(1, kDescriptorWidth, ad::GradMode::none, "morphology_descriptor");
-        d.assign(morphology_descriptor(morphology));
-        prompt_rows = g.let(ad::broadcast_rows((*prompt_)(g, d), B));
-      }
-      if (interleaved) {
-        auto bos = g.let(ad::broadcast_rows(bos_, B));
-        seq = prompt_ ? g.let(ad::gather_rows(ad::concat_rows(prompt_rows, bos, a_tok, s_tok), order))
-                      : g.let(ad::gather_rows(ad::concat_rows(bos, a_tok, s_tok), order));
-      } else {
-        auto step = g.let((*step_token_)(ad::concat_cols(a_tok, s_tok)));
-        seq = prompt_ ? g.let(ad::gather_rows(ad::concat_rows(prompt_rows, step), order))
-                      : g.let(ad::gather_rows(step, order));
-      }
-    }
+    auto s_tok = g.let(tokens.state + timestep_(net.state_timesteps));
+    auto a_tok = g.let(tokens.action + timestep_(net.action_timesteps));
+    const ad::Var<S> seq = assemble_sequence(g, morphology, a_tok, s_tok, B, T);
     net.time_keys = g.mask(B, L);
     auto out = time_model_(g, seq, nn::AttentionContext{B, true, net.time_keys});
 
@@ -286,7 +208,7 @@ class OdmModel {
     auto h_state = g.let(ad::gather_rows(out, at_state));
     ad::Var<S> a_hat = h_state;
     if (refine_action_)
-      a_hat = g.let(a_hat + (*refine_action_)(a_hat, o_z, joints_obs));
+      a_hat = g.let(a_hat + (*refine_action_)(a_hat, tokens.o_z, tokens.joints_obs));
     ad::Var<S> v_lat = h_state;
     if (head_rows == HeadRows::last_step) {
       ad::Indices last = g.indices(B);
@@ -295,15 +217,16 @@ class OdmModel {
       v_lat = g.let(ad::gather_rows(v_lat, last));
     }
     const Index R = a_hat.rows();
-    net.action_mean = g.let(ad::mul(body.proj_a(g, a_hat), ad::broadcast_rows(action_cells, R)),
+    net.action_mean = g.let(ad::mul(body.proj_a(g, a_hat), ad::broadcast_rows(tokens.action_cells, R)),
                             "action_mean");
     net.value = body.proj_v(g, v_lat);
     net.log_std = body.log_std.var();
     if (head_rows == HeadRows::all_steps) {
       ad::Var<S> s_hat = interleaved ? g.let(ad::gather_rows(out, at_action)) : h_state;
-      if (refine_state_) s_hat = g.let(s_hat + (*refine_state_)(s_hat, a_z, joints_act));
+      if (refine_state_)
+        s_hat = g.let(s_hat + (*refine_state_)(s_hat, tokens.a_z, tokens.joints_act));
       net.state_prediction =
-          g.let(ad::mul(body.proj_s(g, s_hat), ad::broadcast_rows(state_cells, BT)),
+          g.let(ad::mul(body.proj_s(g, s_hat), ad::broadcast_rows(tokens.state_cells, BT)),
                 "state_prediction");
     }
     return net;
@@ -313,13 +236,29 @@ class OdmModel {
   // padded joints, steps before the episode start, previous actions outside the episode), and
   // sets the time padding mask and the timestep indices. Allocates nothing.
   void set_inputs(OdmNetwork<S>& net, const ModelBatch<S>& in) const {
-    const BodyFamily& f = bodies_[std::size_t(net.body)].family;
-    const env::Morphology& mo = *net.morphology;
-    const Index B = net.batch, T = net.window, K = f.joints, BT = B * T;
+    auto ext = net.exteroception.valid() ? net.exteroception.value()
+                                         : ad::MatrixMap<S>(nullptr, net.batch * net.window, 0);
+    write_batch(bodies_[std::size_t(net.body)].family, *net.morphology, in, net.batch, net.window,
+                net.observations.value(), ext, net.previous_actions.value(),
+                net.state_timesteps.mutable_data(), net.action_timesteps.mutable_data(),
+                net.time_keys.mutable_data(), "set_inputs");
+  }
+
+ private:
+  template <class, Index>
+  friend class ActingNetwork;
+
+  // set_inputs' checks and zeroing, into storage of the network's shapes: obs (B T K) x n, ext
+  // (B T) x x, act (B T K) x m, timesteps B T each, keys B x sequence. Allocates nothing.
+  template <class O, class X, class A>
+  void write_batch(const BodyFamily& f, const env::Morphology& mo, const ModelBatch<S>& in,
+                   Index B, Index T, O&& obs, X&& ext, A&& act, Index* state_timesteps,
+                   Index* action_timesteps, bool* keys, const char* caller) const {
+    const Index K = f.joints, BT = B * T;
     const Index n = f.obs_per_joint, m = f.act_per_joint;
     auto check = [&](const char* what, Index rows, Index cols, Index want_rows, Index want_cols) {
       if (rows != want_rows || cols != want_cols)
-        throw ShapeError(std::string("odm::model::OdmModel::set_inputs: ") + what + " is " +
+        throw ShapeError(std::string("odm::model::OdmModel::") + caller + ": " + what + " is " +
                          shape_string(rows, cols) + ", body '" + mo.name + "' (family '" + f.name +
                          "', B " + std::to_string(B) + ", T " + std::to_string(T) + ") needs " +
                          shape_string(want_rows, want_cols));
@@ -331,17 +270,15 @@ class OdmModel {
     check("valid", in.valid.rows(), in.valid.cols(), B, T);
     check("timesteps", in.timesteps.rows(), in.timesteps.cols(), B, T);
     const bool interleaved = config_.layout == Layout::interleaved;
-    const Index p = prompt_ ? 1 : 0, L = net.sequence, last_bucket = config_.timestep_buckets - 1;
-    auto obs = net.observations.value();
-    auto act = net.previous_actions.value();
-    bool* keys = net.time_keys.mutable_data();
+    const Index p = prompt_ ? 1 : 0, L = interleaved ? p + 1 + 2 * T : p + T;
+    const Index last_bucket = config_.timestep_buckets - 1;
     for (Index b = 0; b < B; ++b) {
       for (Index h = 0; h < T; ++h) {
         const Index r = b * T + h;
         const bool valid = in.valid(b, h);
         const bool prev_valid = h > 0 && in.valid(b, h - 1);
         if (valid && in.timesteps(b, h) < 0)
-          throw ValueError("odm::model::OdmModel::set_inputs: timestep " +
+          throw ValueError(std::string("odm::model::OdmModel::") + caller + ": timestep " +
                            std::to_string(in.timesteps(b, h)) + " at sample " + std::to_string(b) +
                            ", step " + std::to_string(h) + " (needs >= 0)");
         for (Index k = 0; k < K; ++k) {
@@ -351,13 +288,10 @@ class OdmModel {
             act(r * K + k, c) =
                 prev_valid && mo.act_mask(k, c) ? in.previous_actions(r * K + k, c) : S(0);
         }
-        if (f.extero > 0) {
-          auto x = net.exteroception.value();
-          for (Index c = 0; c < f.extero; ++c) x(r, c) = valid ? in.exteroception(r, c) : S(0);
-        }
+        for (Index c = 0; c < f.extero; ++c) ext(r, c) = valid ? in.exteroception(r, c) : S(0);
         const Index t = valid ? std::min(in.timesteps(b, h), last_bucket) : 0;
-        net.state_timesteps.mutable_data()[r] = t;
-        net.action_timesteps.mutable_data()[r] = prev_valid ? std::max<Index>(t - 1, 0) : 0;
+        state_timesteps[r] = t;
+        action_timesteps[r] = prev_valid ? std::max<Index>(t - 1, 0) : 0;
         bool* row = keys + b * L;
         if (interleaved) {
           row[p + 1 + 2 * h] = prev_valid;
@@ -371,7 +305,107 @@ class OdmModel {
     }
   }
 
- private:
+
+  // The joint tokens of `rows` steps, through the shared encoder, and the step tokens made from
+  // them (before the timestep embedding, which depends on where a step sits in its window).
+  // Padded joints are keys of no one and are zeroed before the step MLPs read them.
+  struct StepTokens {
+    ad::Var<S> observations, exteroception, previous_actions;  // data, (rows K) x n, rows x x, ...
+    ad::Var<S> o_z, a_z;                 // encoded joints, (rows K) x e, padded joints 0
+    ad::Var<S> state, action;            // s^p, a^p without timestep, rows x e
+    nn::AttentionContext joints_obs, joints_act;
+    ad::Var<S> state_cells, action_cells;  // 1 x (K n + x), 1 x K m: the body's cell masks
+  };
+  StepTokens encode_steps(ad::Graph<S>& g, const BodyModules<S>& body,
+                          const env::Morphology& morphology, Index rows) const {
+    const Index e = config_.width, K = body.family.joints;
+    StepTokens t;
+    t.observations = g.input(rows * K, body.family.obs_per_joint, ad::GradMode::none, "observations");
+    if (body.family.extero > 0)
+      t.exteroception = g.input(rows, body.family.extero, ad::GradMode::none, "exteroception");
+    t.previous_actions =
+        g.input(rows * K, body.family.act_per_joint, ad::GradMode::none, "previous_actions");
+    ad::Mask obs_keys = g.mask(rows, K), act_keys = g.mask(rows, K);
+    auto obs_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_observations");
+    auto act_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_actions");
+    t.state_cells = g.input(1, body.family.state_width(), ad::GradMode::none, "state_cells");
+    t.action_cells = g.input(1, body.family.action_width(), ad::GradMode::none, "action_cells");
+    {
+      RowMatrix<bool> ok(rows, K), ak(rows, K);
+      for (Index k = 0; k < K; ++k) {
+        ok.col(k).setConstant(morphology.obs_mask.row(k).any());
+        ak.col(k).setConstant(morphology.act_mask.row(k).any());
+      }
+      obs_keys.assign(ok), act_keys.assign(ak);
+      for (Index r = 0; r < rows * K; ++r) {
+        obs_present.value()(r, 0) = ok(0, r % K) ? S(1) : S(0);
+        act_present.value()(r, 0) = ak(0, r % K) ? S(1) : S(0);
+      }
+      const Index n = body.family.obs_per_joint, m = body.family.act_per_joint;
+      for (Index k = 0; k < K; ++k) {
+        for (Index f = 0; f < n; ++f) t.state_cells.value()(0, k * n + f) = morphology.obs_mask(k, f);
+        for (Index s = 0; s < m; ++s) t.action_cells.value()(0, k * m + s) = morphology.act_mask(k, s);
+      }
+      for (Index x = 0; x < body.family.extero; ++x) t.state_cells.value()(0, K * n + x) = S(1);
+    }
+    ad::Indices joint_ids = g.indices(rows * K);
+    for (Index r = 0; r < rows * K; ++r) joint_ids.mutable_data()[r] = r % K;
+
+    t.joints_obs = {rows, false, obs_keys}, t.joints_act = {rows, false, act_keys};
+    auto o_e = g.let(body.embed_o(g, t.observations) + body.joint_position(joint_ids));
+    auto o_p = morphology_encoder_(g, o_e, t.joints_obs);
+    auto a_e = g.let(body.embed_a(g, t.previous_actions) + body.joint_position(joint_ids));
+    auto a_p = morphology_encoder_(g, a_e, t.joints_act);
+    t.o_z = g.let(ad::mul(o_p, ad::broadcast_cols(obs_present, e)));
+    t.a_z = g.let(ad::mul(a_p, ad::broadcast_cols(act_present, e)));
+    ad::Var<S> s_in = body.embed_x
+                          ? g.let(ad::concat_cols(ad::merge_rows(t.o_z, K),
+                                                  (*body.embed_x)(g, t.exteroception)))
+                          : g.let(ad::merge_rows(t.o_z, K));
+    t.state = body.state_token(g, s_in);
+    t.action = body.action_token(g, g.let(ad::merge_rows(t.a_z, K)));
+    return t;
+  }
+
+  // The time model's input: B sequences of L rows, assembled by one gather from the prompt, BOS
+  // and the step tokens (a_tok, s_tok: (B T) x e, sample-major, timesteps added).
+  ad::Var<S> assemble_sequence(ad::Graph<S>& g, const env::Morphology& morphology,
+                               const ad::Var<S>& a_tok, const ad::Var<S>& s_tok, Index B,
+                               Index T) const {
+    const bool interleaved = config_.layout == Layout::interleaved;
+    const Index p = prompt_ ? 1 : 0, BT = B * T, L = interleaved ? p + 1 + 2 * T : p + T;
+    ad::Indices order = g.indices(B * L);
+    std::vector<Index> ord(std::size_t(B * L));
+    for (Index b = 0; b < B; ++b) {
+      Index* row = ord.data() + b * L;
+      if (p) row[0] = b;  // prompt rows come first in the parts
+      if (interleaved) {
+        row[p] = p * B + b;  // BOS
+        for (Index h = 0; h < T; ++h) {
+          row[p + 1 + 2 * h] = (p + 1) * B + b * T + h;       // a_{h-1}
+          row[p + 2 + 2 * h] = (p + 1) * B + BT + b * T + h;  // s_h
+        }
+      } else {
+        for (Index h = 0; h < T; ++h) row[p + h] = p * B + b * T + h;
+      }
+    }
+    order.assign(Eigen::Map<const Eigen::Matrix<Index, Eigen::Dynamic, 1>>(ord.data(), B * L));
+    ad::Var<S> prompt_rows;
+    if (prompt_) {
+      auto d = g.input(1, kDescriptorWidth, ad::GradMode::none, "morphology_descriptor");
+      d.assign(morphology_descriptor(morphology));
+      prompt_rows = g.let(ad::broadcast_rows((*prompt_)(g, d), B));
+    }
+    if (interleaved) {
+      auto bos = g.let(ad::broadcast_rows(bos_, B));
+      return prompt_ ? g.let(ad::gather_rows(ad::concat_rows(prompt_rows, bos, a_tok, s_tok), order))
+                     : g.let(ad::gather_rows(ad::concat_rows(bos, a_tok, s_tok), order));
+    }
+    auto step = g.let((*step_token_)(ad::concat_cols(a_tok, s_tok)));
+    return prompt_ ? g.let(ad::gather_rows(ad::concat_rows(prompt_rows, step), order))
+                   : g.let(ad::gather_rows(step, order));
+  }
+
   struct BackboneView {
     OdmModel* m;
     template <class F>

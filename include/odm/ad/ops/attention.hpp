@@ -78,7 +78,7 @@ class Attention : public StoredNode<Attention<QE, KE, VE>, typename QE::Scalar> 
     if (mask_) g.use_data(*mask_, "Mask");
     const Index n = shape_.batch * shape_.heads * tq_ * tk_;
     p_ = g.scratch(n);
-    ds_ = g.scratch(n);
+    if (!g.forward_only()) ds_ = g.scratch(n);  // dS: backward only
   }
 
   void compute() {
