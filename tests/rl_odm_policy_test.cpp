@@ -24,9 +24,9 @@ using Reacher = env::TimeLimit<env::PlanarReacher>;
 using ReacherVec = env::VectorEnv<Reacher>;
 using Policy = OdmActorCritic<float>;
 
-std::unique_ptr<ReacherVec> reachers(Index copies) {
-  return std::make_unique<ReacherVec>([](Index) { return Reacher(env::PlanarReacher{}, 20); },
-                                      copies, 1);
+std::unique_ptr<ReacherVec> reachers(Index copies, Index time_limit = 20) {
+  return std::make_unique<ReacherVec>(
+      [time_limit](Index) { return Reacher(env::PlanarReacher{}, time_limit); }, copies, 1);
 }
 PpoConfig small_ppo() {
   PpoConfig c = PpoConfig::sb3();
@@ -125,12 +125,12 @@ TEST(OdmPolicy, PpoTrainsItAndSteadyIterationsAllocateNothing) {
   EXPECT_EQ(window.count(), 0) << "largest " << window.largest();
 }
 
-TEST(OdmPolicy, AResumedRunContinuesBitForBit) {
+void resumed_run_continues_bit_for_bit(Index time_limit) {
   const auto path = std::filesystem::temp_directory_path() / "odm_policy_resume.safetensors";
   std::vector<RowMatrix<float>> expected;
   auto make = [](ReacherVec& v, model::OdmModel<float>& mo) { return Policy(mo, v.morphology().name, v.morphology()); };
   {
-    auto venv = reachers(4);
+    auto venv = reachers(4, time_limit);
     model::OdmModel<float> mo(small_model(), {model::family_of(venv->morphology(), venv->morphology().name)});
     std::mt19937_64 init(3);
     mo.reset(init);
@@ -141,7 +141,7 @@ TEST(OdmPolicy, AResumedRunContinuesBitForBit) {
   }
   std::string state;
   {
-    auto venv = reachers(4);
+    auto venv = reachers(4, time_limit);
     model::OdmModel<float> mo(small_model(), {model::family_of(venv->morphology(), venv->morphology().name)});
     std::mt19937_64 init(3);
     mo.reset(init);
@@ -154,7 +154,7 @@ TEST(OdmPolicy, AResumedRunContinuesBitForBit) {
     state = w.text();
     io::save_checkpoint<float>(path.string(), policy, ppo.optimizer());
   }
-  auto venv = reachers(4);
+  auto venv = reachers(4, time_limit);
   model::OdmModel<float> mo(small_model(), {model::family_of(venv->morphology(), venv->morphology().name)});
   Policy policy = make(*venv, mo);
   Ppo ppo(*venv, policy, small_ppo(), 5);
@@ -166,6 +166,14 @@ TEST(OdmPolicy, AResumedRunContinuesBitForBit) {
   ppo.iterate();
   EXPECT_EQ(values_of(policy), expected);
   std::filesystem::remove(path);
+}
+
+// Episodes of 20 steps: truncations in every rollout of 24 steps.
+TEST(OdmPolicy, AResumedRunContinuesBitForBit) { resumed_run_continues_bit_for_bit(20); }
+// No episode ends in the run: every window at the resume reaches back before the checkpoint,
+// and the resumed run's acting network rebuilds its cached tokens from the saved windows.
+TEST(OdmPolicy, AResumedRunContinuesBitForBitWithoutEpisodeEnds) {
+  resumed_run_continues_bit_for_bit(1000);
 }
 
 }  // namespace

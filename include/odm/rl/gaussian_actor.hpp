@@ -1,5 +1,6 @@
 // GaussianActor: acts with any ActorCritic for a fixed batch of B samples (the N copies of a
-// vector env), through one graph built once: one forward for the whole batch, then
+// vector env), through one network built once (the policy's acting network when it has one,
+// else its training network): one forward for the whole batch, then
 //   stochastic:     a = mean + exp(log_std) * eps,  eps ~ N(0, 1) drawn from the caller's RNG
 //   deterministic:  a = mean
 // It also reports what a rollout stores: the mean, the log-std, V(s) and log pi(a | s).
@@ -19,17 +20,44 @@
 
 namespace odm::rl {
 
+namespace detail {
+// Where a GaussianActor's forward runs: the policy's own acting network when it has one
+// (HasActingNetwork), else its training network built for the batch in a graph of the actor's.
+template <ActorCritic P, bool Own = HasActingNetwork<P>>
+struct ActingPath {
+  using S = typename P::Scalar;
+  ActingPath(P& policy, Index batch) : net(policy.build(graph, batch)) {}
+  void forward(P& policy, const ObservationBatch<S>& windows) {
+    policy.set_observations(net, windows);
+    graph.forward();
+  }
+  const PolicyHeads<S>& heads() const { return net.heads; }
+  void parameters_changed() {}  // nothing cached
+  ad::Graph<S> graph;
+  typename P::Network net;
+};
+template <ActorCritic P>
+struct ActingPath<P, true> {
+  using S = typename P::Scalar;
+  ActingPath(P& policy, Index batch) : acting(policy.build_acting(batch)) {}
+  void forward(P&, const ObservationBatch<S>& windows) { acting->forward(windows); }
+  const PolicyHeads<S>& heads() const { return acting->heads(); }
+  void parameters_changed() { acting->parameters_changed(); }
+  std::unique_ptr<typename P::Acting> acting;
+};
+}  // namespace detail
+
 template <ActorCritic P>
 class GaussianActor {
  public:
   using S = typename P::Scalar;
 
   GaussianActor(P& policy, Index batch)
-      : policy_(policy), context_(context_length(policy)), net_(policy.build(graph_, batch)),
+      : policy_(policy), context_(context_length(policy)), path_(policy, batch),
         observations_(batch, obs_size()), no_actions_(0, action_size()),
         one_step_(RowMatrix<bool>::Constant(batch, 1, true)), actions_(batch, action_size()),
         log_probs_(batch) {
-    const PolicyHeads<S>& h = net_.heads;
+    const PolicyHeads<S>& h = path_.heads();
     if (h.mean.rows() != batch || h.mean.cols() != action_size() || h.value.rows() != batch ||
         h.value.cols() != 1 || h.log_std.cols() != action_size() ||
         (h.log_std.rows() != 1 && h.log_std.rows() != batch))
@@ -56,9 +84,11 @@ class GaussianActor {
                                     windows.previous_actions.cols()) +
                        "), expected " + shape_string(B, H) + " for body '" +
                        policy_.morphology().name + "'");
-    policy_.set_observations(net_, windows);
-    graph_.forward();
+    path_.forward(policy_, windows);
   }
+  // The policy's parameters changed (an optimizer step, a checkpoint load): an acting network
+  // that caches anything computed from them must recompute it at the next forward.
+  void parameters_changed() { path_.parameters_changed(); }
   // The same for a policy of context 1: B observations are its windows.
   void forward(const Eigen::Ref<const RowMatrix<S>>& observations) {
     require_one_step("forward(observations)");
@@ -72,8 +102,8 @@ class GaussianActor {
   // Fills actions (B x n_a) from the last forward and log pi(a | s) of each row.
   void sample(std::mt19937_64& rng, bool deterministic, Eigen::Ref<RowMatrix<S>> actions,
               std::span<double> log_probs) {
-    const auto mean = net_.heads.mean.value();
-    const auto ls = net_.heads.log_std.value();
+    const auto mean = path_.heads().mean.value();
+    const auto ls = path_.heads().log_std.value();
     const double half_log_2pi = 0.5 * std::log(2 * std::numbers::pi);
     normal_.reset();  // no cached draw: the actions are a function of the rng's state alone
     for (Index i = 0; i < batch(); ++i) {
@@ -106,9 +136,9 @@ class GaussianActor {
   }
 
   // The heads of the last forward.
-  auto mean() const { return net_.heads.mean.value(); }
-  auto log_std() const { return net_.heads.log_std.value(); }  // 1 or B rows
-  auto value() const { return net_.heads.value.value(); }      // B x 1
+  auto mean() const { return path_.heads().mean.value(); }
+  auto log_std() const { return path_.heads().log_std.value(); }  // 1 or B rows
+  auto value() const { return path_.heads().value.value(); }      // B x 1
   std::span<const double> log_probs() const { return {log_probs_.data(), log_probs_.size()}; }
 
  private:
@@ -122,8 +152,7 @@ class GaussianActor {
 
   P& policy_;
   Index context_;
-  ad::Graph<S> graph_;
-  typename P::Network net_;
+  detail::ActingPath<P> path_;
   RowMatrix<S> observations_, no_actions_;
   RowMatrix<bool> one_step_;
   RowMatrix<S> actions_;

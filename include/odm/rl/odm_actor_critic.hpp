@@ -13,11 +13,13 @@
 // start), because the window does not carry the episode's step count (0041, "not covered yet").
 #pragma once
 
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "odm/ad/ops/matmul.hpp"
+#include "odm/model/acting_network.hpp"
 #include "odm/model/odm_model.hpp"
 #include "odm/rl/policy.hpp"
 
@@ -54,11 +56,7 @@ class OdmActorCritic {
     n.model = model_->build(g, family_, morphology_, rows, T, model::HeadRows::last_step);
     auto select = g.input(K * morphology_.act_per_joint, morphology_.flat_action_size(),
                           ad::GradMode::none, "flat_action_selection");
-    select.value().setZero();
-    for (Index i = 0; i < morphology_.flat_action_size(); ++i) {
-      const auto [j, s] = morphology_.flat_action[std::size_t(i)];
-      select.value()(j * morphology_.act_per_joint + s, i) = S(1);
-    }
+    select.value() = selection();
     n.heads.mean = g.let(ad::matmul(n.model.action_mean, select), "action_mean");
     n.heads.log_std = g.let(ad::matmul(n.model.log_std, select), "log_std");
     n.heads.value = n.model.value;
@@ -71,7 +69,71 @@ class OdmActorCritic {
   }
 
   void set_observations(Network& n, const ObservationBatch<S>& batch) const {
-    const Index B = n.model.batch, T = n.model.window, K = morphology_.joints;
+    to_grids(batch, n.model.batch, n.observations, n.exteroception, n.previous_actions, n.valid,
+             n.timesteps);
+    model_->set_inputs(n.model, {n.observations, n.exteroception, n.previous_actions, n.valid,
+                                 n.timesteps});
+  }
+
+  // Acting (rl::GaussianActor uses it): the model's forward-only ActingNetwork, which re-encodes
+  // only each copy's newest step when its window moved by one (docs/design/0048), with the
+  // same flat heads as build()'s.
+  class Acting {
+   public:
+    Acting(const OdmActorCritic& policy, Index rows)
+        : policy_(&policy), net_(*policy.model_, policy.family_, policy.morphology_, rows) {
+      const env::Morphology& mo = policy.morphology_;
+      const Index T = net_.window(), K = mo.joints;
+      ad::Graph<S>& g = net_.heads_graph();
+      auto select = g.input(K * mo.act_per_joint, mo.flat_action_size(), ad::GradMode::none,
+                            "flat_action_selection");
+      select.value() = policy.selection();
+      heads_.mean = g.let(ad::matmul(net_.action_mean(), select), "action_mean");
+      heads_.log_std = g.let(ad::matmul(net_.log_std(), select), "log_std");
+      heads_.value = net_.value();
+      observations_.setZero(rows * T * K, mo.obs_per_joint);
+      exteroception_.setZero(rows * T, mo.extero);
+      previous_actions_.setZero(rows * T * K, mo.act_per_joint);
+      valid_.setConstant(rows, T, true);
+      timesteps_.setZero(rows, T);
+    }
+    const PolicyHeads<S>& heads() const { return heads_; }
+    void forward(const ObservationBatch<S>& batch) {
+      policy_->to_grids(batch, net_.copies(), observations_, exteroception_, previous_actions_,
+                        valid_, timesteps_);
+      net_.forward({observations_, exteroception_, previous_actions_, valid_, timesteps_});
+    }
+    void parameters_changed() { net_.parameters_changed(); }
+    const model::ActingNetwork<S, Heads>& network() const { return net_; }
+
+   private:
+    const OdmActorCritic* policy_;
+    model::ActingNetwork<S, Heads> net_;
+    PolicyHeads<S> heads_;
+    RowMatrix<S> observations_, exteroception_, previous_actions_;
+    RowMatrix<bool> valid_;
+    RowMatrix<Index> timesteps_;
+  };
+  std::unique_ptr<Acting> build_acting(Index rows) const {
+    return std::make_unique<Acting>(*this, rows);
+  }
+
+  // The backbone and this body's modules: what its graphs touch and its optimizer steps.
+  std::vector<nn::NamedParam<S>> parameters() { return model_->parameters_for(family_); }
+  // The same parameters by the same names, for checkpoints (io::save_checkpoint).
+  template <class F>
+  void visit(F&& f) {
+    model_->visit_backbone(f);
+    f("bodies." + family_, model_->body(family_));
+  }
+
+ private:
+  // Scatters B windows of flat observations and previous actions into the model's grids, with
+  // validity and timesteps.
+  void to_grids(const ObservationBatch<S>& batch, Index B, RowMatrix<S>& observations,
+                RowMatrix<S>& exteroception, RowMatrix<S>& previous_actions,
+                RowMatrix<bool>& valid, RowMatrix<Index>& timesteps) const {
+    const Index T = context_length(), K = morphology_.joints;
     if (batch.rows() != B || batch.context() != T)
       throw ShapeError("odm::rl::OdmActorCritic: windows are " + shape_string(batch.rows(), batch.context()) +
                        " (samples x steps), the network was built for " + shape_string(B, T));
@@ -90,42 +152,42 @@ class OdmActorCritic {
       for (Index i = 0; i < morphology_.flat_obs_size(); ++i) {
         const env::FlatObsEntry& e = morphology_.flat_obs[std::size_t(i)];
         if (e.source == env::FlatObsEntry::Source::joint)
-          n.observations(r * K + e.joint, e.feature) = batch.flat(r, i);
+          observations(r * K + e.joint, e.feature) = batch.flat(r, i);
         else
-          n.exteroception(r, e.feature) = batch.flat(r, i);
+          exteroception(r, e.feature) = batch.flat(r, i);
       }
       if (has_actions)
         for (Index i = 0; i < morphology_.flat_action_size(); ++i) {
           const auto [j, s] = morphology_.flat_action[std::size_t(i)];
-          n.previous_actions(r * K + j, s) = batch.previous_actions(r, i);
+          previous_actions(r * K + j, s) = batch.previous_actions(r, i);
         }
     }
     for (Index b = 0; b < B; ++b) {
       Index since_start = 0;
       for (Index h = 0; h < T; ++h) {
-        n.valid(b, h) = batch.valid(b, h);
-        n.timesteps(b, h) = batch.valid(b, h) ? since_start++ : 0;
+        valid(b, h) = batch.valid(b, h);
+        timesteps(b, h) = batch.valid(b, h) ? since_start++ : 0;
       }
     }
-    model_->set_inputs(n.model, {n.observations, n.exteroception, n.previous_actions, n.valid,
-                                 n.timesteps});
   }
 
-  // The backbone and this body's modules: what its graphs touch and its optimizer steps.
-  std::vector<nn::NamedParam<S>> parameters() { return model_->parameters_for(family_); }
-  // The same parameters by the same names, for checkpoints (io::save_checkpoint).
-  template <class F>
-  void visit(F&& f) {
-    model_->visit_backbone(f);
-    f("bodies." + family_, model_->body(family_));
+  // The 0/1 matrix from the K m action grid to the body's flat actions.
+  RowMatrix<S> selection() const {
+    RowMatrix<S> select = RowMatrix<S>::Zero(morphology_.joints * morphology_.act_per_joint,
+                                             morphology_.flat_action_size());
+    for (Index i = 0; i < morphology_.flat_action_size(); ++i) {
+      const auto [j, s] = morphology_.flat_action[std::size_t(i)];
+      select(j * morphology_.act_per_joint + s, i) = S(1);
+    }
+    return select;
   }
 
- private:
   model::OdmModel<S, Heads>* model_;
   std::string family_;
   env::Morphology morphology_;
 };
 
 static_assert(ActorCritic<OdmActorCritic<float>>);
+static_assert(HasActingNetwork<OdmActorCritic<float>>);
 
 }  // namespace odm::rl

@@ -20,6 +20,7 @@
 #pragma once
 
 #include <concepts>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -72,6 +73,24 @@ concept ActorCritic =
       { network.heads } -> std::convertible_to<PolicyHeads<typename P::Scalar>>;
       { policy.parameters() } -> std::same_as<std::vector<nn::NamedParam<typename P::Scalar>>>;
       { const_policy.morphology() } -> std::same_as<const env::Morphology&>;
+    };
+
+// Optional: a policy that acts through a network of its own instead of its training network
+// (ODM: forward only, caching each copy's encoded steps, docs/design/0048). GaussianActor uses
+// it when present. parameters_changed() tells it that what it cached is stale.
+//
+//   struct Acting { const PolicyHeads<S>& heads() const;
+//                   void forward(const ObservationBatch<S>&); void parameters_changed(); };
+//   std::unique_ptr<Acting> build_acting(Index rows) const;
+template <class P>
+concept HasActingNetwork =
+    ActorCritic<P> &&
+    requires(const P& policy, Index rows, typename P::Acting& acting,
+             const ObservationBatch<typename P::Scalar>& observations) {
+      { policy.build_acting(rows) } -> std::same_as<std::unique_ptr<typename P::Acting>>;
+      acting.forward(observations);
+      acting.parameters_changed();
+      { acting.heads() } -> std::convertible_to<const PolicyHeads<typename P::Scalar>&>;
     };
 
 // The context length H a policy declares (its window of past steps); 1 when it declares none.

@@ -117,6 +117,7 @@ class Ppo {
     collect_rollout();
     const auto t1 = Clock::now();
     update();
+    actor_.parameters_changed();  // what the acting network cached is stale now
     stats_.rollout_seconds = std::chrono::duration<double>(t1 - t0).count();
     stats_.update_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
     stats_.iteration = iteration_;
@@ -163,7 +164,8 @@ class Ppo {
     recent_.set_episodes(long(r.count("ppo.episodes", std::int64_t(1) << 53)));
     r.engine("ppo.rng", rng_);
     recent_.load(r);
-    buffer_.load_history(r);  // without the environment it is read and then dropped at the reset
+    buffer_.load_history(r);
+    actor_.parameters_changed();  // the parameters were loaded with this state  // without the environment it is read and then dropped at the reset
     recent_.summarize(stats_);
     stats_.iteration = iteration_;
     stats_.total_timesteps = timesteps_;

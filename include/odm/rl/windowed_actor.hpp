@@ -38,9 +38,14 @@ class WindowedActor {
   Index copies() const { return window_.batch(); }
   Index context() const { return window_.context(); }
   // Every copy starts a new episode (after VectorEnv::reset).
+  // Also drops what the acting network cached, so parameters changed between evaluations are
+  // read afresh.
   void reset_context() {
     std::fill(age_.begin(), age_.end(), Index(-1));
+    actor_.parameters_changed();
   }
+  // The policy's parameters changed while the copies' episodes go on.
+  void parameters_changed() { actor_.parameters_changed(); }
   // Copy i's episode ended on the last step: its next observation starts a new one.
   void episode_ended(Index i) {
     if (i < 0 || i >= copies())
