@@ -2,19 +2,28 @@
 //   model_train/<body>          one pretraining step at batch 64: forward, backward, AdamW.
 //                               Loss: MSE of every step's action mean and (x 0.1) next-state
 //                               prediction against fixed targets (zero in masked cells).
-//   model_act/<body>/<copies>   acting for N copies: their windows into the inputs (set_inputs)
-//                               and one batched forward of the last step's heads.
+//   model_act/<body>/<copies>   acting for N copies, as PPO and evaluation act: each call every
+//                               copy's window moves one step (a new random step), and the
+//                               forward-only ActingNetwork (model/acting_network.hpp) encodes
+//                               the new step only and runs the time model and heads.
+//   model_act_reencode/...      the same network told each call that the parameters changed, so
+//                               it re-encodes all T_w steps: forward-only, no token cache.
+//   model_act_graph/...         the training graph's forward (build(), last step's heads) on
+//                               fixed windows: what acting did before the ActingNetwork.
 // Bodies: 0 hopper (K 3, n 2, m 1, x 5), 1 Unimal (K 12, n 52, m 2, x 0; the padded layout,
 // all 12 limbs present). benchmarks/compare_model.py runs this binary and the PyTorch
 // re-implementation (tests/torch/check_model_golden.py) in one go and reports the ratios.
 // Graphs are built once; the timed loop allocates nothing (model_bodies_test checks that).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <random>
+#include <utility>
 
 #include "bench_support.hpp"
 #include "odm/ad/ops/elementwise.hpp"
 #include "odm/ad/ops/mse.hpp"
+#include "odm/model/acting_network.hpp"
 #include "odm/model/odm_model.hpp"
 #include "odm/optim/adam.hpp"
 #include "support/model_bodies.hpp"
@@ -59,7 +68,7 @@ void BM_model_train(benchmark::State& state) {
   }
 }
 
-void BM_model_act(benchmark::State& state) {
+void BM_model_act_graph(benchmark::State& state) {
   const env::Morphology body = body_of(state.range(0));
   const Index copies = state.range(1);
   model::OdmModel<S> m(model::paper_preset(), {model::family_of(body, family_name(state.range(0)))});
@@ -75,14 +84,69 @@ void BM_model_act(benchmark::State& state) {
     benchmark::DoNotOptimize(net.action_mean.value().data());
     benchmark::ClobberMemory();
   }
+  state.counters["graph_MiB"] = double(g.bytes_reserved()) / (1 << 20);
 }
 
+// N copies' windows that move one step per call: the oldest step leaves, a new one (from a pool
+// of random steps) arrives; every copy's episode is older than the window.
+struct RollingWindows {
+  test::BatchData<S> data, pool;
+  Index N, T, K, next = 0;
+  RollingWindows(const env::Morphology& body, Index copies)
+      : data(body, copies, kWindow, 5, 0), pool(body, 1, 64, 6, 0), N(copies), T(kWindow),
+        K(body.joints) {}
+  void advance() {
+    for (Index b = 0; b < N; ++b) {
+      auto shift = [&](RowMatrix<S>& x, Index rows_per_step) {
+        S* base = x.data() + b * T * rows_per_step * x.cols();
+        std::copy(base + rows_per_step * x.cols(), base + T * rows_per_step * x.cols(), base);
+      };
+      shift(data.observations, K), shift(data.previous_actions, K), shift(data.exteroception, 1);
+      const Index r = b * T + T - 1, p = (next++) % 64;
+      data.observations.middleRows(r * K, K) = pool.observations.middleRows(p * K, K);
+      data.previous_actions.middleRows(r * K, K) = pool.previous_actions.middleRows(p * K, K);
+      if (data.exteroception.cols() > 0) data.exteroception.row(r) = pool.exteroception.row(p);
+      for (Index h = 0; h < T; ++h) data.timesteps(b, h) += 1;
+    }
+  }
+};
+
+void act(benchmark::State& state, bool reencode) {
+  const env::Morphology body = body_of(state.range(0));
+  const Index copies = state.range(1);
+  model::OdmModel<S> m(model::paper_preset(), {model::family_of(body, family_name(state.range(0)))});
+  std::mt19937_64 rng(1);
+  m.reset(rng);
+  model::ActingNetwork<S> net(m, family_name(state.range(0)), body, copies);
+  RollingWindows w(body, copies);
+  for (int i = 0; i < 2; ++i) w.advance(), net.forward(w.data.view());
+  Index encoded = 0, calls = 0;
+  for (auto _ : state) {
+    w.advance();
+    if (reencode) net.parameters_changed();
+    net.forward(w.data.view());
+    encoded += net.encoded_steps(), ++calls;
+    benchmark::DoNotOptimize(net.action_mean().value().data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["encoded_steps"] = double(encoded) / double(std::max<Index>(calls, 1));
+  state.counters["graph_MiB"] = double(net.bytes_reserved()) / (1 << 20);
+}
+void BM_model_act(benchmark::State& state) { act(state, false); }
+void BM_model_act_reencode(benchmark::State& state) { act(state, true); }
+
 BENCHMARK(BM_model_train)->ArgName("body")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_model_act)
-    ->ArgNames({"body", "copies"})
-    ->Args({0, 1})->Args({0, 32})->Args({1, 1})->Args({1, 32})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+const bool acting_registered = [] {
+  for (auto [name, fn] : {std::pair{"BM_model_act", &BM_model_act},
+                          std::pair{"BM_model_act_reencode", &BM_model_act_reencode},
+                          std::pair{"BM_model_act_graph", &BM_model_act_graph}})
+    benchmark::RegisterBenchmark(name, fn)
+        ->ArgNames({"body", "copies"})
+        ->Args({0, 1})->Args({0, 32})->Args({1, 1})->Args({1, 32})
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  return true;
+}();
 
 }  // namespace
 

@@ -3,7 +3,11 @@
 
 Cases (paper preset: e 128, 2 heads, T_w 10; bodies as in benchmarks/bench_model.cpp):
   train/<body>         one pretraining step at batch 64: forward, backward, AdamW
-  act/<body>/<copies>  acting for 1 and 32 copies: one batched forward of their windows
+  act/<body>/<copies>  acting for 1 and 32 copies whose windows move one step a call: odm's
+                       forward-only ActingNetwork (encodes the new step only); PyTorch runs the
+                       window's forward in inference mode
+A second table gives odm's acting variants on 1 thread (the same network re-encoding every step,
+and the training graph's forward as acting ran before) with their graph memory.
 PyTorch runs tests/torch/check_model_golden.py's Odm (checked equal to odm to 1e-9 in float64 by
 torch.model_golden), in float32, at 1 and 2 threads (torch.set_num_threads and
 OPENBLAS_NUM_THREADS, set before it starts), odm at 1 and 2 (ODM_NUM_THREADS); each side's
@@ -148,15 +152,16 @@ def run(cmd, env):
     return out, usage.ru_maxrss / 1024.0
 
 
-def run_odm(binary, kind, body, copies, threads, min_time):
+def run_odm(binary, kind, body, copies, threads, min_time, variant="", counters=False):
     name = (f"BM_model_train/body:{BODIES[body]}/real_time" if kind == "train" else
-            f"BM_model_act/body:{BODIES[body]}/copies:{copies}/real_time")
+            f"BM_model_act{variant}/body:{BODIES[body]}/copies:{copies}/real_time")
     env = dict(os.environ, ODM_NUM_THREADS=str(threads))
     out, rss = run([binary, f"--benchmark_filter=^{name}$", "--benchmark_format=json",
                     f"--benchmark_min_time={min_time}", "--benchmark_repetitions=3"], env)
     reps = [b for b in json.loads(out)["benchmarks"] if b.get("run_type") == "iteration"]
     scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[reps[0]["time_unit"]]
-    return statistics.median(b["real_time"] for b in reps) * scale, rss
+    t = statistics.median(b["real_time"] for b in reps) * scale
+    return (t, rss, reps[0].get("graph_MiB", float("nan"))) if counters else (t, rss)
 
 
 def run_torch(kind, body, copies, threads, min_time):
@@ -201,6 +206,14 @@ def main():
                 res[c][threads].append(t)
                 rss[c][threads] = max(rss[c][threads], m)
                 blas.update(b)
+    variants = {c: {v: [] for v in ("", "_reencode", "_graph")} for c in CASES if c[0] == "act"}
+    variant_mem = {}
+    for r in range(args.rounds):
+        for c in variants:
+            for v in variants[c]:
+                t, m, g = run_odm(args.binary, *c, 1, args.min_time, v, counters=True)
+                variants[c][v].append(t)
+                variant_mem[(c, v)] = (max(variant_mem.get((c, v), (0, 0))[0], m), g)
     load_end = open("/proc/loadavg").read().split()[:3]
     lines = ["| case | odm 1 thr (ms) | odm 2 thr (ms) | PyTorch 1 thr (ms) | PyTorch 2 thr (ms) | best PyTorch / best odm "
              "| target | met | odm GFLOP/s | of 2-core peak (target 50%) | peak RSS odm / PyTorch (MiB) |",
@@ -240,6 +253,16 @@ def main():
             f"{GHZ} GHz; load average at start {' '.join(load)}, at end {' '.join(load_end)}")
     table = "\n".join(lines) + f"\n\n{meta}\n"
     table += ("\nBelow target: " + "; ".join(short) + "\n") if short else "\nAll targets met.\n"
+    vl = ["| act, odm on 1 thread | ActingNetwork (ms) | same, re-encoding every step (ms) | training graph's forward (ms) "
+          "| graph MiB: ActingNetwork / training graph | peak RSS MiB: ActingNetwork / training graph |",
+          "|---|---:|---:|---:|---:|---:|"]
+    for c in variants:
+        _, body, copies = c
+        med = {v: statistics.median(variants[c][v]) * 1e3 for v in variants[c]}
+        vl.append(f"| {body} {copies} copies | {med['']:.2f} | {med['_reencode']:.2f} | {med['_graph']:.2f} | "
+                  f"{variant_mem[(c, '')][1]:.1f} / {variant_mem[(c, '_graph')][1]:.1f} | "
+                  f"{variant_mem[(c, '')][0]:.0f} / {variant_mem[(c, '_graph')][0]:.0f} |")
+    table += "\n" + "\n".join(vl) + "\n"
     print(table)
     if args.update_doc:
         replace_section(args.update_doc, "model", table)
