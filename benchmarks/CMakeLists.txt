@@ -21,3 +21,8 @@ if(TARGET odm_mujoco)
   target_link_libraries(bench_mujoco PRIVATE odm_mujoco odm_warnings benchmark::benchmark Threads::Threads)
   target_compile_definitions(bench_mujoco PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
 endif()
+
+# Where a pretraining step's time goes, by statement (ad::Graph::enable_profile).
+add_executable(profile_model profile_model.cpp)
+target_link_libraries(profile_model PRIVATE odm::odm odm_warnings)
+target_include_directories(profile_model PRIVATE ${PROJECT_SOURCE_DIR}/tests)

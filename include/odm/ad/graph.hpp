@@ -13,9 +13,11 @@
 #pragma once
 
 #include <algorithm>
+#include <ctime>
 #include <deque>
 #include <memory>
 #include <string>
+#include <typeinfo>
 #include <utility>
 #include <vector>
 
@@ -103,8 +105,37 @@ class Graph {
   }
 
   void forward() {
-    for (auto& s : statements_) s->forward();
+    if (profile_.empty()) {
+      for (auto& s : statements_) s->forward();
+      return;
+    }
+    for (std::size_t i = 0; i < statements_.size(); ++i) {
+      const double t0 = thread_seconds();
+      statements_[i]->forward();
+      profile_[i].forward_seconds += thread_seconds() - t0;
+    }
+    ++profile_passes_;
   }
+
+  // Opt-in per-statement timers, the calling thread's CPU seconds (a profiler for finding where a
+  // step's time goes; off by default, when forward and backward pay one branch).
+  // enable_profile() sizes them once.
+  struct StatementProfile {
+    std::string kind;  // the statement's expression type (mangled; demangle to read)
+    std::string name;
+    Index rows = 0, cols = 0;
+    double forward_seconds = 0, backward_seconds = 0;
+  };
+  void enable_profile() {
+    profile_.assign(statements_.size(), StatementProfile{});
+    for (std::size_t i = 0; i < statements_.size(); ++i) {
+      const Slot<S>* t = statements_[i]->target;
+      profile_[i] = {statements_[i]->kind(), t->name, t->rows, t->cols, 0, 0};
+    }
+    profile_passes_ = 0;
+  }
+  const std::vector<StatementProfile>& profile() const { return profile_; }
+  long profile_passes() const { return profile_passes_; }
 
   // Reverse pass from a 1x1 output (seed 1).
   void backward(const Var<S>& out, BackwardOptions options = {}) {
@@ -160,6 +191,7 @@ class Graph {
     virtual void forward() = 0;
     virtual void backward() = 0;
     virtual bool requires_grad() const = 0;
+    virtual const char* kind() const = 0;
     Slot<S>* target = nullptr;
   };
   template <class X>
@@ -181,6 +213,7 @@ class Graph {
       }
     }
     bool requires_grad() const override { return expr.requires_grad(); }
+    const char* kind() const override { return typeid(X).name(); }
     X expr;
   };
 
@@ -219,7 +252,15 @@ class Graph {
     if (o->requires_grad()) {
       write_seed(grad_of(*o));
       o->fresh = false;
-      for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
+      if (profile_.empty()) {
+        for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
+      } else {
+        for (std::size_t i = last + 1; i-- > 0;) {
+          const double t0 = thread_seconds();
+          statements_[i]->backward();
+          profile_[i].backward_seconds += thread_seconds() - t0;
+        }
+      }
     }
     for (Slot<S>* p : params_) {  // a parameter no gradient reached has gradient zero
       if (p->fresh) {
@@ -230,7 +271,18 @@ class Graph {
     }
   }
 
+  // CPU time of the calling thread: on a shared machine wall time mostly measures the other
+  // jobs; with one kernel thread it is all of a statement's work (with more, the pool's share is
+  // left out).
+  static double thread_seconds() {
+    timespec ts{};
+    ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+  }
+
   GraphMode mode_ = GraphMode::training;
+  std::vector<StatementProfile> profile_;
+  long profile_passes_ = 0;
   Arena arena_;
   std::deque<Slot<S>> slots_;  // deque: slots keep their address as the graph grows
   std::vector<std::unique_ptr<StatementBase>> statements_;
