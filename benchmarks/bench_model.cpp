@@ -6,8 +6,8 @@
 //                               copy's window moves one step (a new random step), and the
 //                               forward-only ActingNetwork (model/acting_network.hpp) encodes
 //                               the new step only and runs the time model and heads.
-//   model_act_reencode/...      the same network told each call that the parameters changed, so
-//                               it re-encodes all T_w steps: forward-only, no token cache.
+//   model_act_reencode/...      the same network made to forget its tokens each call, so it
+//                               re-encodes all T_w steps: forward-only, no token cache.
 //   model_act_graph/...         the training graph's forward (build(), last step's heads) on
 //                               fixed windows: what acting did before the ActingNetwork.
 // Bodies: 0 hopper (K 3, n 2, m 1, x 5), 1 Unimal (K 12, n 52, m 2, x 0; the padded layout,
@@ -123,7 +123,7 @@ void act(benchmark::State& state, bool reencode) {
   Index encoded = 0, calls = 0;
   for (auto _ : state) {
     w.advance();
-    if (reencode) net.parameters_changed();
+    if (reencode) net.forget_tokens();
     net.forward(w.data.view());
     encoded += net.encoded_steps(), ++calls;
     benchmark::DoNotOptimize(net.action_mean().value().data());

@@ -144,6 +144,9 @@ class ActingNetwork {
   // forward re-encodes every step.
   void parameters_changed() { warm_ = false; }
 
+  // Re-encode every step at the next forward, parameters unchanged (for measuring the cache).
+  void forget_tokens() { warm_ = false; }
+
   // Outputs of the last forward, N rows: the K m action grid (masked cells 0), V, and log-std.
   const ad::Var<S>& action_mean() const { return action_mean_; }
   const ad::Var<S>& value() const { return value_; }
