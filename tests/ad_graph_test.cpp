@@ -127,6 +127,58 @@ TEST(Graph, NonFiniteValuesPropagateRatherThanHide) {
   EXPECT_TRUE(std::isnan(y.value()(0, 0)));
 }
 
+
+TEST(Graph, ForwardOnlyKeepsNoAdjointsAndRefusesBackward) {
+  // The same statements in both modes: equal values; the forward-only graph reserves no adjoint
+  // storage (under two thirds of the training graph's bytes here) and refuses what needs one.
+  auto build = [](Graph<double>& g, Param<double>& w, Var<double>& x) {
+    x = g.input(64, 32, GradMode::none, "x");
+    auto h = g.let(tanh(matmul(x, w)));
+    return g.let(sum(square(h)));
+  };
+  Param<double> w(32, 32);
+  w.value() = random_matrix(32, 32, 3);
+  Graph<double> train, infer(GraphMode::forward_only);
+  Var<double> xt, xi;
+  auto lt = build(train, w, xt), li = build(infer, w, xi);
+  xt.assign(random_matrix(64, 32, 4)), xi.assign(random_matrix(64, 32, 4));
+  train.forward(), infer.forward();
+  EXPECT_EQ(lt.value()(0, 0), li.value()(0, 0));
+  EXPECT_TRUE(infer.forward_only());
+  EXPECT_LT(double(infer.bytes_reserved()), 2.0 / 3.0 * double(train.bytes_reserved()));
+  try {
+    infer.backward(li);
+    FAIL();
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("forward-only"), std::string::npos) << e.what();
+  }
+  try {
+    infer.input(2, 2, GradMode::accumulate, "targets");
+    FAIL();
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("input 'targets'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Graph, ProfileHasOneEntryPerStatementWithItsShape) {
+  Graph<double> g;
+  auto x = g.input(8, 3);
+  auto h = g.let(tanh(x), "h");
+  auto y = g.let(sum(square(h)));
+  x.assign(random_matrix(8, 3, 5));
+  g.forward(), g.backward(y);
+  const double unprofiled = y.value()(0, 0);
+  g.enable_profile();
+  for (int i = 0; i < 3; ++i) g.forward(), g.backward(y);
+  EXPECT_EQ(y.value()(0, 0), unprofiled);  // timers change nothing computed
+  ASSERT_EQ(g.profile().size(), g.statements());
+  EXPECT_EQ(g.profile_passes(), 3);
+  EXPECT_EQ(g.profile()[0].name, "h");
+  EXPECT_EQ(g.profile()[0].rows, 8);
+  EXPECT_EQ(g.profile()[0].cols, 3);
+  EXPECT_EQ(g.profile()[1].rows, 1);
+  for (const auto& p : g.profile()) EXPECT_GE(p.forward_seconds + p.backward_seconds, 0.0);
+}
 }  // namespace
 }  // namespace odm::ad
 
