@@ -132,16 +132,16 @@ TEST(Graph, ForwardOnlyKeepsNoAdjointsAndRefusesBackward) {
   // The same statements in both modes: equal values; the forward-only graph reserves no adjoint
   // storage (under two thirds of the training graph's bytes here) and refuses what needs one.
   auto build = [](Graph<double>& g, Param<double>& w, Var<double>& x) {
-    x = g.input(64, 32, GradMode::none, "x");
+    x = g.input(512, 256, GradMode::none, "x");  // 1 MiB a matrix: the arena's chunk size
     auto h = g.let(tanh(matmul(x, w)));
     return g.let(sum(square(h)));
   };
-  Param<double> w(32, 32);
-  w.value() = random_matrix(32, 32, 3);
+  Param<double> w(256, 256);
+  w.value() = random_matrix(256, 256, 3);
   Graph<double> train, infer(GraphMode::forward_only);
   Var<double> xt, xi;
   auto lt = build(train, w, xt), li = build(infer, w, xi);
-  xt.assign(random_matrix(64, 32, 4)), xi.assign(random_matrix(64, 32, 4));
+  xt.assign(random_matrix(512, 256, 4)), xi.assign(random_matrix(512, 256, 4));
   train.forward(), infer.forward();
   EXPECT_EQ(lt.value()(0, 0), li.value()(0, 0));
   EXPECT_TRUE(infer.forward_only());
