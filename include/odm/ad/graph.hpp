@@ -13,9 +13,11 @@
 #pragma once
 
 #include <algorithm>
+#include <ctime>
 #include <deque>
 #include <memory>
 #include <string>
+#include <typeinfo>
 #include <utility>
 #include <vector>
 
@@ -23,6 +25,10 @@
 #include "odm/core/arena.hpp"
 
 namespace odm::ad {
+
+// What a graph is for. A forward-only graph (acting, evaluation) keeps no adjoints: its slots get
+// no gradient storage, nodes skip the scratch only backward reads, and backward() is refused.
+enum class GraphMode : unsigned char { training, forward_only };
 
 struct BackwardOptions {
   // Add this pass's gradient to the parameters' gradients instead of overwriting them
@@ -36,6 +42,7 @@ class Graph {
   using Scalar = S;
 
   Graph() = default;
+  explicit Graph(GraphMode mode) : mode_(mode) {}
   Graph(const Graph&) = delete;
   Graph& operator=(const Graph&) = delete;
 
@@ -47,6 +54,9 @@ class Graph {
     if (rows < 0 || cols < 0) throw_shape("odm::ad::Graph::input", "negative size");
     if (mode == GradMode::overwrite)
       throw UsageError("odm::ad::Graph::input: inputs keep or drop gradients; use a Param");
+    if (mode != GradMode::none && forward_only())
+      throw UsageError("odm::ad::Graph::input: a forward-only graph keeps no gradients" +
+                       (name.empty() ? std::string() : " (input '" + name + "')"));
     Slot<S>* s = new_slot(rows, cols, SlotKind::input, std::move(name));
     s->mode = mode;
     s->fresh = false;
@@ -95,8 +105,37 @@ class Graph {
   }
 
   void forward() {
-    for (auto& s : statements_) s->forward();
+    if (profile_.empty()) {
+      for (auto& s : statements_) s->forward();
+      return;
+    }
+    for (std::size_t i = 0; i < statements_.size(); ++i) {
+      const double t0 = thread_seconds();
+      statements_[i]->forward();
+      profile_[i].forward_seconds += thread_seconds() - t0;
+    }
+    ++profile_passes_;
   }
+
+  // Opt-in per-statement timers, the calling thread's CPU seconds (a profiler for finding where a
+  // step's time goes; off by default, when forward and backward pay one branch).
+  // enable_profile() sizes them once.
+  struct StatementProfile {
+    std::string kind;  // the statement's expression type (mangled; demangle to read)
+    std::string name;
+    Index rows = 0, cols = 0;
+    double forward_seconds = 0, backward_seconds = 0;
+  };
+  void enable_profile() {
+    profile_.assign(statements_.size(), StatementProfile{});
+    for (std::size_t i = 0; i < statements_.size(); ++i) {
+      const Slot<S>* t = statements_[i]->target;
+      profile_[i] = {statements_[i]->kind(), t->name, t->rows, t->cols, 0, 0};
+    }
+    profile_passes_ = 0;
+  }
+  const std::vector<StatementProfile>& profile() const { return profile_; }
+  long profile_passes() const { return profile_passes_; }
 
   // Reverse pass from a 1x1 output (seed 1).
   void backward(const Var<S>& out, BackwardOptions options = {}) {
@@ -115,6 +154,8 @@ class Graph {
     run_backward(out, [&](auto g) { g = seed.derived().array().template cast<S>(); }, options);
   }
 
+  GraphMode mode() const { return mode_; }
+  bool forward_only() const { return mode_ == GraphMode::forward_only; }
   std::size_t statements() const { return statements_.size(); }
   std::size_t bytes_reserved() const { return arena_.bytes_reserved(); }
 
@@ -150,6 +191,7 @@ class Graph {
     virtual void forward() = 0;
     virtual void backward() = 0;
     virtual bool requires_grad() const = 0;
+    virtual const char* kind() const = 0;
     Slot<S>* target = nullptr;
   };
   template <class X>
@@ -171,6 +213,7 @@ class Graph {
       }
     }
     bool requires_grad() const override { return expr.requires_grad(); }
+    const char* kind() const override { return typeid(X).name(); }
     X expr;
   };
 
@@ -178,7 +221,7 @@ class Graph {
     Slot<S>& s = slots_.emplace_back();
     const auto n = static_cast<std::size_t>(rows * cols);
     s.value = arena_.allocate<S>(n);
-    s.grad = arena_.allocate<S>(n);
+    s.grad = forward_only() ? nullptr : arena_.allocate<S>(n);
     s.rows = rows;
     s.cols = cols;
     s.kind = kind;
@@ -191,6 +234,8 @@ class Graph {
   template <class Seed>
   void run_backward(const Var<S>& out, Seed&& write_seed, BackwardOptions options) {
     if (!out.valid()) throw UsageError("odm::ad::Graph::backward: the output Var is empty");
+    if (forward_only())
+      throw UsageError("odm::ad::Graph::backward: this graph was built forward-only (no adjoints)");
     Slot<S>* o = out.slot();
     const auto it = std::find(producer_.begin(), producer_.end(), o);
     if (it == producer_.end())
@@ -207,7 +252,15 @@ class Graph {
     if (o->requires_grad()) {
       write_seed(grad_of(*o));
       o->fresh = false;
-      for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
+      if (profile_.empty()) {
+        for (std::size_t i = last + 1; i-- > 0;) statements_[i]->backward();
+      } else {
+        for (std::size_t i = last + 1; i-- > 0;) {
+          const double t0 = thread_seconds();
+          statements_[i]->backward();
+          profile_[i].backward_seconds += thread_seconds() - t0;
+        }
+      }
     }
     for (Slot<S>* p : params_) {  // a parameter no gradient reached has gradient zero
       if (p->fresh) {
@@ -218,6 +271,18 @@ class Graph {
     }
   }
 
+  // CPU time of the calling thread: on a shared machine wall time mostly measures the other
+  // jobs; with one kernel thread it is all of a statement's work (with more, the pool's share is
+  // left out).
+  static double thread_seconds() {
+    timespec ts{};
+    ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+  }
+
+  GraphMode mode_ = GraphMode::training;
+  std::vector<StatementProfile> profile_;
+  long profile_passes_ = 0;
   Arena arena_;
   std::deque<Slot<S>> slots_;  // deque: slots keep their address as the graph grows
   std::vector<std::unique_ptr<StatementBase>> statements_;

@@ -140,6 +140,7 @@ class Ppo {
     collect_rollout();
     const auto t1 = Clock::now();
     update();
+    actor_.parameters_changed();  // what the acting network cached is stale now
     stats_.rollout_seconds = std::chrono::duration<double>(t1 - t0).count();
     stats_.update_seconds = std::chrono::duration<double>(Clock::now() - t1).count();
     stats_.iteration = iteration_;
@@ -189,6 +190,7 @@ class Ppo {
     for (std::size_t q = 1; q < rngs_.size(); ++q) r.engine("ppo.rng.shard" + std::to_string(first_shard_ + Index(q)), rngs_[q]);
     recent_.load(r);
     buffer_.load_history(r);  // without the environment it is read and then dropped at the reset
+    actor_.parameters_changed();  // the parameters were loaded with this state
     recent_.summarize(stats_);
     stats_.iteration = iteration_;
     stats_.total_timesteps = timesteps_;
