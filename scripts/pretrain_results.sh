@@ -7,7 +7,8 @@
 #
 #   scripts/pretrain_results.sh DATA_DIR [OUT_DIR] [BUDGET_PER_STAGE]
 #
-# DATA_DIR holds <body>-<level>.hdf5 (D4RL layout with odm's body metadata), body one of hopper,
+# DATA_DIR holds <body>-<level>.hdf5 or <body>/<level>.hdf5 (the folders scripts/pioneers.sh
+# writes; D4RL layout with odm's body metadata), body one of hopper,
 # halfcheetah, walker2d, ant, unimal-<name> (every Unimal file joins one stage), level one of
 # expert, medium-expert, medium, medium-replay, random. BUDGET_PER_STAGE: samples (default 200000).
 # Environment: ODM (default build/release/examples/odm), SEEDS (default "0 1 2"), THREADS (1: on this
@@ -26,7 +27,8 @@ cfg="$out/curriculum.cfg"
 {
   echo "# written by scripts/pretrain_results.sh from $data"
   for body in hopper halfcheetah walker2d ant; do
-    files=$(ls "$data"/$body-*.hdf5 2>/dev/null || true)
+    # <body>-<level>.hdf5, or odm collect's folders: <body>/<level>.hdf5 (scripts/pioneers.sh)
+    files=$(ls "$data"/$body-*.hdf5 "$data"/$body/*.hdf5 2>/dev/null || true)
     [ -n "$files" ] || continue
     echo "[stage $body]"
     echo "budget = $budget samples"
