@@ -34,10 +34,16 @@ known_targets="$(cmake --build build/sanitize --target help)"  # whole: grep -q 
 if grep -q ' mujoco_render_test$' <<< "$known_targets"; then
   targets+=(mujoco_render_test)
 fi
+# odm pretrain end to end reads the datasets this program writes (where HDF5 was found).
+if grep -q ' pretrain_fixture_datasets$' <<< "$known_targets"; then
+  targets+=(pretrain_fixture_datasets)
+fi
 cmake --build build/sanitize -j"$(nproc)" --target "${targets[@]}"
 # Tests of targets not built here are not discovered; the script tests that need other programs
 # (PyTorch golden files, the package consumer, compile-fail cases, the library examples
 # fit_function, ppo_reacher and own_environment, the data script) and the placeholders
-# gtest_discover_tests leaves for executables not built (*_NOT_BUILT) are left out.
+# gtest_discover_tests leaves for executables not built (*_NOT_BUILT) are left out. So are the MPI
+# tests (dist.*): LeakSanitizer reports Open MPI's own allocations (tried: 121 KB in 3,351
+# allocations from its dlopened components, past MPI_Finalize), which no odm frame owns.
 exec ctest --preset sanitize -j"$(nproc)" --timeout 900 \
-  -E '^(compile_fail|consumer|golden|torch|data)\.|^example\.(fit_function|ppo_reacher|own_environment)|_NOT_BUILT$'
+  -E '^(compile_fail|consumer|golden|torch|data|dist)\.|^example\.(fit_function|ppo_reacher|own_environment)|_NOT_BUILT$'
