@@ -14,6 +14,7 @@
 #include "odm/io/checkpoint.hpp"
 #include "odm/model/odm_model.hpp"
 #include "support/golden_dump.hpp"
+#include "support/model_golden.hpp"
 #include "support/model_bodies.hpp"
 
 namespace {
@@ -76,23 +77,7 @@ void dump_model(const std::string& dir, const std::string& tag, model::ModelConf
                                     model::family_of(humanoid, "humanoid"),
                                     model::family_of(unimal, "unimal")});
   model.reset(rng);
-  // General position: gains, biases, log-std and the near-zero last Proj_a layer moved off their
-  // initial values, so every gradient is tested where it is not special.
-  std::normal_distribution<double> noise(0, 0.1);
-  for (auto& p : nn::parameters<double>(model))
-    for (Index i = 0; i < p.size(); ++i) p.slot->value[i] += noise(rng);
-  io::save_checkpoint<double>(dir + "/" + tag + ".safetensors", model,
-                              {{"layout", std::string(model::layout_name(c.layout))},
-                               {"width", std::to_string(c.width)},
-                               {"encoder_layers", std::to_string(c.encoder_layers)},
-                               {"encoder_ffn", std::to_string(c.encoder_ffn)},
-                               {"time_layers", std::to_string(c.time_layers)},
-                               {"time_ffn", std::to_string(c.time_ffn)},
-                               {"timestep_buckets", std::to_string(c.timestep_buckets)},
-                               {"token_hidden", c.token_hidden.empty() ? "" : std::to_string(c.token_hidden[0])},
-                               {"prompt", c.prompt ? "1" : "0"},
-                               {"refine_action", c.refine_action ? "1" : "0"},
-                               {"refine_state", c.refine_state ? "1" : "0"}});
+  test::save_golden_model(dir + "/" + tag + ".safetensors", model, c, rng);
   dump_body(dir, tag, model, hopper, 3, c.window, rng);
   dump_body(dir, tag, model, humanoid, 3, c.window, rng);
   dump_body(dir, tag, model, unimal, 3, c.window, rng);

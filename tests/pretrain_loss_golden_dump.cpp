@@ -4,43 +4,20 @@
 // odm's loss terms and the gradient of the total loss for every parameter the graph uses.
 // Usage: pretrain_loss_golden_dump <output folder>
 #include <cstdio>
-#include <deque>
 #include <random>
 #include <string>
 
 #include "odm/io/checkpoint.hpp"
 #include "odm/pretrain/pretrain_loss.hpp"
+#include "support/golden_dump.hpp"
 #include "support/model_bodies.hpp"
+#include "support/model_golden.hpp"
 
 namespace {
 using namespace odm;
-using Mat = RowMatrix<double>;
-using U8 = Eigen::Array<std::uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
-Mat random(Index r, Index c, std::mt19937_64& rng) {
-  std::normal_distribution<double> n;
-  Mat m(r, c);
-  for (Index i = 0; i < m.size(); ++i) m.data()[i] = n(rng);
-  return m;
-}
-
-struct Dump {
-  std::deque<Mat> mats;
-  std::deque<U8> masks;
-  std::vector<io::TensorView> views;
-  const Mat& add(const std::string& name, Mat m) {
-    mats.push_back(std::move(m));
-    const Mat& x = mats.back();
-    views.push_back({name, io::Dtype::F64, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
-    return x;
-  }
-  template <class B>
-  void add_mask(const std::string& name, const B& m) {
-    masks.push_back(m.template cast<std::uint8_t>());
-    const U8& x = masks.back();
-    views.push_back({name, io::Dtype::U8, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
-  }
-};
+using Mat = test::DumpMatrix;
+using test::Dump;
+constexpr auto random = test::random_normal;
 
 void dump_body(const std::string& dir, const std::string& tag, model::OdmModel<double>& model, model::Layout layout,
                const env::Morphology& body, Index B, Index T, std::mt19937_64& rng) {
@@ -94,21 +71,7 @@ void dump_model(const std::string& dir, const std::string& tag, model::ModelConf
   const env::Morphology hopper = test::hopper_like(), tiny = test::tiny_body("tiny");
   model::OdmModel<double> model(c, {model::family_of(hopper, "hopper"), model::family_of(tiny, "tiny")});
   model.reset(rng);
-  std::normal_distribution<double> noise(0, 0.1);
-  for (auto& p : nn::parameters<double>(model))
-    for (Index i = 0; i < p.size(); ++i) p.slot->value[i] += noise(rng);
-  io::save_checkpoint<double>(dir + "/" + tag + ".safetensors", model,
-                              {{"layout", std::string(model::layout_name(c.layout))},
-                               {"width", std::to_string(c.width)},
-                               {"encoder_layers", std::to_string(c.encoder_layers)},
-                               {"encoder_ffn", std::to_string(c.encoder_ffn)},
-                               {"time_layers", std::to_string(c.time_layers)},
-                               {"time_ffn", std::to_string(c.time_ffn)},
-                               {"timestep_buckets", std::to_string(c.timestep_buckets)},
-                               {"token_hidden", c.token_hidden.empty() ? "" : std::to_string(c.token_hidden[0])},
-                               {"prompt", c.prompt ? "1" : "0"},
-                               {"refine_action", c.refine_action ? "1" : "0"},
-                               {"refine_state", c.refine_state ? "1" : "0"}});
+  test::save_golden_model(dir + "/" + tag + ".safetensors", model, c, rng);
   dump_body(dir, tag, model, c.layout, hopper, 3, c.window, rng);
   dump_body(dir, tag, model, c.layout, tiny, 3, c.window, rng);
 }

@@ -30,10 +30,11 @@ struct Dump {
   std::deque<DumpMask> masks;
   std::vector<io::TensorView> views;
 
-  void add(const std::string& name, DumpMatrix m) {
+  const DumpMatrix& add(const std::string& name, DumpMatrix m) {
     mats.push_back(std::move(m));
     const DumpMatrix& x = mats.back();
     views.push_back({name, io::Dtype::F64, {std::uint64_t(x.rows()), std::uint64_t(x.cols())}, x.data()});
+    return x;
   }
   template <class B>  // any Eigen matrix or array of bool or integers
   void add_mask(const std::string& name, const B& m) {
