@@ -34,8 +34,11 @@ TEST(Dropout, GradientThroughAFixedMask) {
   // The mask is a real one: some entries dropped, the rest 1 / (1 - p).
   EXPECT_GT((used.array() == 0).count(), 0);
   EXPECT_GT((used.array() != 0).count(), 0);
-  for (Index i = 0; i < used.size(); ++i)
-    if (used.data()[i] != 0) EXPECT_DOUBLE_EQ(used.data()[i], 1.0 / 0.6);
+  for (Index i = 0; i < used.size(); ++i) {
+    if (used.data()[i] != 0) {
+      EXPECT_DOUBLE_EQ(used.data()[i], 1.0 / 0.6);
+    }
+  }
 }
 
 TEST(Dropout, DropsAtRatePAndKeepsTheMean) {
