@@ -537,6 +537,14 @@ if(TARGET odm_hdf5)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/pretrain_end_to_end.sh $<TARGET_FILE:odm_trainer>
             $<TARGET_FILE:pretrain_fixture_datasets>)
   set_tests_properties(trainer.pretrain_end_to_end PROPERTIES TIMEOUT 300)
+  # The same under mpirun -np 2 (issue 20): 2 ranks equal one process of 2 shards, resume, faults.
+  if(TARGET odm_mpi AND TARGET odm_trainer AND ODM_MPIRUN)
+    add_test(NAME dist.odm_pretrain_two_ranks
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/pretrain.sh $<TARGET_FILE:odm_trainer>
+              $<TARGET_FILE:pretrain_fixture_datasets> ${CMAKE_CURRENT_BINARY_DIR}/dist_pretrain_runs)
+    set_tests_properties(dist.odm_pretrain_two_ranks PROPERTIES
+      PASS_REGULAR_EXPRESSION "dist pretrain: ok" TIMEOUT 300 PROCESSORS 2)
+  endif()
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
 target_include_directories(pretrain_loss_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

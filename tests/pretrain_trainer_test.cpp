@@ -178,12 +178,15 @@ TEST(Pretrainer, OtherBodiesStayBitEqualAcrossStages) {
   EXPECT_EQ(trainer.optimizer().state("bodies.tiny.proj_a.linears.0.weight").step, 12);
 }
 
-void resume_equals_uninterrupted(bool mixed) {
-  const std::string path = ::testing::TempDir() + "pretrain_resume_" + (mixed ? "mixed" : "stages") + ".safetensors";
+void resume_equals_uninterrupted(bool mixed, Index shards = 1) {
+  const std::string path = ::testing::TempDir() + "pretrain_resume_" + (mixed ? "mixed" : "stages") +
+                           std::to_string(shards) + ".safetensors";
   auto make = [&](World& w, model::OdmModel<S>& m) {
     std::mt19937_64 init(3);
     m.reset(init);
-    return std::make_unique<Pretrainer<S>>(m, w.sources, Curriculum(w.spec(8 * 10, 8, mixed)), fast_config());
+    PretrainerConfig config = fast_config();
+    config.shards = shards;
+    return std::make_unique<Pretrainer<S>>(m, w.sources, Curriculum(w.spec(8 * 10, 8, mixed)), config);
   };
   World wa, wb, wc;
   model::OdmModel<S> ma(test::pretrain_test_config(), wa.families()), mb(test::pretrain_test_config(), wb.families()),
@@ -211,17 +214,46 @@ void resume_equals_uninterrupted(bool mixed) {
 }
 TEST(Pretrainer, ResumeEqualsUninterruptedRun) { resume_equals_uninterrupted(false); }
 TEST(Pretrainer, ResumeEqualsUninterruptedMixedRun) { resume_equals_uninterrupted(true); }
+// Micro-batches (the shards a data-parallel job shares out): each shard's sampler resumes too.
+TEST(Pretrainer, ResumeEqualsUninterruptedShardedRun) { resume_equals_uninterrupted(false, 2); }
+
+// Two shards of B/2 windows: a different stream from one batch of B (shard 1 has its own), the
+// same loss scale (a mean over shards), and training still learns.
+TEST(Pretrainer, ShardsAverageTheirGradients) {
+  World wa, wb;
+  model::OdmModel<S> ma(test::pretrain_test_config(), wa.families()), mb(test::pretrain_test_config(), wb.families());
+  std::mt19937_64 ia(3), ib(3);
+  ma.reset(ia), mb.reset(ib);
+  PretrainerConfig sharded = fast_config();
+  sharded.shards = 4;
+  Pretrainer<S> one(ma, wa.sources, Curriculum(wa.spec(8 * 80)), fast_config());
+  Pretrainer<S> four(mb, wb.sources, Curriculum(wb.spec(8 * 80)), sharded);
+  const StepResult r1 = one.step(), r4 = four.step();
+  EXPECT_EQ(r1.dataset, r4.dataset);  // the mixing and curriculum draws do not depend on shards
+  EXPECT_NEAR(r4.loss, r1.loss, 0.5 * r1.loss);  // the mean over shards, not their sum
+  EXPECT_NE(r4.loss, r1.loss);  // other windows: shards 1..3 draw from their own streams
+  // Learning through the accumulator: the experts' held-out action MSE falls as with one batch.
+  const auto before = four.validate();
+  while (!four.finished()) four.step();
+  const auto after = four.validate();
+  for (Index d : {1, 3})
+    EXPECT_LT(after[std::size_t(d)].action_mse, 0.7 * before[std::size_t(d)].action_mse) << wb.sources[std::size_t(d)].label;
+}
 
 TEST(Pretrainer, SteadyStepAllocatesNothing) {
-  World w;
-  model::OdmModel<S> model(test::pretrain_test_config(), w.families());
-  std::mt19937_64 init(4);
-  model.reset(init);
-  Pretrainer<S> trainer(model, w.sources, Curriculum(w.spec(8 * 20)), fast_config());
-  for (int i = 0; i < 7; ++i) trainer.step();  // both hopper graphs' pioneers seen
-  test::AllocationWindow window;
-  trainer.step();
-  EXPECT_EQ(window.count(), 0) << "largest " << window.largest();
+  for (Index shards : {1, 2}) {  // one batch, and micro-batches through the gradient accumulator
+    World w;
+    model::OdmModel<S> model(test::pretrain_test_config(), w.families());
+    std::mt19937_64 init(4);
+    model.reset(init);
+    PretrainerConfig config = fast_config();
+    config.shards = shards;
+    Pretrainer<S> trainer(model, w.sources, Curriculum(w.spec(8 * 20)), config);
+    for (int i = 0; i < 7; ++i) trainer.step();  // both hopper graphs' pioneers seen
+    test::AllocationWindow window;
+    trainer.step();
+    EXPECT_EQ(window.count(), 0) << "shards " << shards << ": largest " << window.largest();
+  }
 }
 
 TEST(Pretrainer, BadInputIsRefusedByName) {
@@ -231,6 +263,15 @@ TEST(Pretrainer, BadInputIsRefusedByName) {
     model::OdmModel<S> model(test::pretrain_test_config(), {model::family_of(w.hopper, "hopper")});
     const std::string e = test::error_of([&] { Pretrainer<S> t(model, w.sources, Curriculum(w.spec(80)), fast_config()); });
     EXPECT_NE(e.find("no modules for body family 'tiny'"), std::string::npos) << e;
+  }
+  // Shards that do not divide the batch.
+  {
+    model::OdmModel<S> model(test::pretrain_test_config(), w.families());
+    PretrainerConfig c = fast_config();
+    c.shards = 3;
+    const std::string e = test::error_of([&] { Pretrainer<S> t(model, w.sources, Curriculum(w.spec(80)), c); });
+    EXPECT_NE(e.find("shards 3 must divide the batch (8 windows) and be a multiple of the ranks (1)"),
+              std::string::npos) << e;
   }
   // A dataset whose widths are not its family's.
   {

@@ -438,7 +438,7 @@ int main(int argc, char** argv) {
     std::printf("odm: train and evaluate policies on odm's bodies\n\n"
                 "usage: odm <command> [--flag value ...]\n"
                 "  train     train with PPO (odm train --help; under mpirun -np N, data-parallel)\n"
-                "  pretrain  pretrain an ODM model on pioneers' datasets (odm pretrain --help)\n"
+                "  pretrain  pretrain an ODM model on pioneers' datasets (odm pretrain --help; under mpirun, data-parallel)\n"
                 "  eval      evaluate a checkpoint or the Random baseline (odm eval --help)\n"
                 "  render    pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n"
                 "  collect   a pioneer and its D4RL levels of data (odm collect --help)\n"
@@ -450,7 +450,7 @@ int main(int argc, char** argv) {
     job.emplace(argc, argv);
     if (command == "train") return train(argc - 1, argv + 1, *job);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
-    if (command == "pretrain") return examples::pretrain(argc - 1, argv + 1);
+    if (command == "pretrain") return examples::pretrain(argc - 1, argv + 1, job->comm());
     if (command == "render") return examples::render(argc - 1, argv + 1);
     if (command == "collect") return examples::collect(argc - 1, argv + 1);
     if (command == "dataset") return examples::dataset_command(argc - 1, argv + 1);

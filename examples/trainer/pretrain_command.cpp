@@ -4,13 +4,16 @@
 // rl::WindowedActor, rl::evaluate). docs/pretraining.md, docs/design/0049.
 #include "pretrain_command.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
+#include <span>
 #include <sstream>
 
 #include "../common/bodies.hpp"
@@ -106,6 +109,7 @@ pretrain::PretrainerConfig trainer_config(const PretrainSettings& s) {
   c.optim.clip_norm = s.clip;
   c.seed = std::uint64_t(s.seed);
   c.validation_batches = s.validation_batches;
+  c.shards = Index(s.shards);
   return c;
 }
 
@@ -202,7 +206,11 @@ bool is_pretrain_checkpoint(const std::string& path) {
   return m.has("odm.algo") && m.text("odm.algo") == "pretrain";
 }
 
-int pretrain(int argc, char** argv) {
+int pretrain(int argc, char** argv, dist::Communicator& comm) {
+  const bool root = comm.is_root();
+  const int ranks = comm.size();
+  if (!root && std::freopen("/dev/null", "w", stdout) == nullptr)  // rank 0 alone prints and writes
+    throw IoError("cannot silence rank " + std::to_string(comm.rank()) + "'s output");
   Cli cli(argc, argv, pretrain_help());
   const std::string config = cli.text("config", "");
   const std::string out = cli.text("out", "runs/pretrain");
@@ -239,6 +247,12 @@ int pretrain(int argc, char** argv) {
       throw std::invalid_argument("--resume continues the run with its own settings (stored in " + resume +
                                   "); drop --config, --preset, the ablation flags and settings");
     s = resolve_pretrain_settings(parse_pretrain_config(resumed->text("odm.pretrain.settings"), resume, ""), "", {});
+    const long saved_ranks = resumed->has("odm.ranks") ? resumed->integer("odm.ranks", 1, 1 << 20) : 1;
+    if (saved_ranks != ranks)
+      throw std::invalid_argument("--resume: " + resume + " is a run of " + std::to_string(saved_ranks) +
+                                  " rank(s), this job has " + std::to_string(ranks) + "; resume it with " +
+                                  (saved_ranks == 1 ? std::string("one process (no mpirun)")
+                                                    : "mpirun -np " + std::to_string(saved_ranks)));
   } else {
     if (config.empty()) throw std::invalid_argument("--config: give the run's config file (odm pretrain --help)");
     const std::string text = io::read_text_file(config, "config");
@@ -246,6 +260,8 @@ int pretrain(int argc, char** argv) {
     if (no_curriculum) flags.push_back({"curriculum", "false"});
     if (no_prompt) flags.push_back({"prompt", "false"});
     if (no_prediction) flags.push_back({"eta_p", "0"});
+    const bool shards_given = std::any_of(flags.begin(), flags.end(), [](const auto& f) { return f.first == "shards"; });
+    if (ranks > 1 && !shards_given) flags.push_back({"shards", std::to_string(ranks)});  // one per rank
     s = resolve_pretrain_settings(parse_pretrain_config(text, config, base), preset, flags);
     for (auto& st : s.stages) st.budget.amount *= budget_scale;
     for (auto& st : s.stages)
@@ -257,13 +273,19 @@ int pretrain(int argc, char** argv) {
   Model model(s.model, data.families);
   std::mt19937_64 init(std::uint64_t(s.seed));
   model.reset(init);
-  pretrain::Pretrainer<float> trainer(model, data.sources, pretrain::Curriculum(data.spec), trainer_config(s));
+  pretrain::Pretrainer<float> trainer(model, data.sources, pretrain::Curriculum(data.spec), trainer_config(s), comm);
   const pretrain::Curriculum& plan = trainer.curriculum();
 
-  run::RunDirectory dir(out);
-  for (const auto& f : dir.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+  std::optional<run::RunDirectory> run_dir;  // rank 0's: it alone writes
+  if (root) run_dir.emplace(out);
+  if (root)
+    for (const auto& f : run_dir->removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+  struct {
+    std::string out;
+    std::string file(const std::string& name) const { return (std::filesystem::path(out) / name).string(); }
+  } dir{out};
   const std::string ckpt = dir.file("checkpoint.safetensors");
-  if (!resumed && !overwrite)
+  if (root && !resumed && !overwrite)
     for (const char* f : {"checkpoint.safetensors", "progress.csv"})
       if (std::filesystem::exists(dir.file(f)))
         throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
@@ -272,29 +294,35 @@ int pretrain(int argc, char** argv) {
   run::ProgressLog<ValidationRow> vlog(dir.file("validation.csv"), validation_columns());
   if (resumed) {
     io::load_checkpoint<float>(resume, model, trainer.optimizer());
-    auto r = io::StateReader::from_text(resumed->text(run::kRunStateKey), resume + ": " + run::kRunStateKey);
+    const std::string key = run::run_state_key(comm.rank());
+    auto r = io::StateReader::from_text(resumed->text(key), resume + ": " + key);
     trainer.load_state(r);
     r.finish();
-    log.resume(double(trainer.batches_done()));
-    vlog.resume(double(trainer.batches_done()));
+    if (root) {
+      log.resume(double(trainer.batches_done()));
+      vlog.resume(double(trainer.batches_done()));
+    }
     std::printf("resumed %s at batch %ld: continues exactly\n", resume.c_str(), trainer.batches_done());
-  } else {
+  } else if (root) {
     log.start();
     vlog.start();
   }
-  io::write_file_atomically(dir.file("settings.cfg"), settings_text);
+  if (root) io::write_file_atomically(dir.file("settings.cfg"), settings_text);
 
   const io::Metadata bodies = body_metadata(data, trainer);
-  auto save = [&](const std::string& path) {
+  auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
     io::StateWriter w;
     trainer.save_state(w);
+    const std::vector<std::string> states = comm.gather(w.text());
+    if (!root) return;
     io::Metadata m = bodies;
     m["odm.algo"] = "pretrain";
     m["odm.body"] = data.envs.front();
     m["odm.preset"] = s.preset;
     m["odm.pretrain.settings"] = settings_text;
     m["odm.batch"] = std::to_string(trainer.batches_done());
-    m[run::kRunStateKey] = w.text();
+    for (int r = 0; r < ranks; ++r) m[run::run_state_key(r)] = states[std::size_t(r)];
+    if (ranks > 1) m["odm.ranks"] = std::to_string(ranks);
     io::save_checkpoint<float>(path, model, trainer.optimizer(), m);
   };
 
@@ -312,6 +340,9 @@ int pretrain(int argc, char** argv) {
                 st.first_batch + st.batches - 1, pioneers.c_str());
   }
   std::printf("%ld parameters; kernel threads %d\n", long(nn::count_parameters(model)), kernels::num_threads());
+  if (s.shards > 1)
+    std::printf("data parallel: %ld shards of %ld windows, %d rank(s) x %ld shards\n", s.shards, B / s.shards, ranks,
+                s.shards / ranks);
 
   auto family_index = [&](const std::string& f) {
     for (std::size_t i = 0; i < data.families.size(); ++i)
@@ -357,35 +388,41 @@ int pretrain(int argc, char** argv) {
         std::vector<double> sa(data.families.size(), 0), ss(data.families.size(), 0), n(data.families.size(), 0);
         for (std::size_t d = 0; d < scores.size(); ++d) {
           if (!std::isfinite(scores[d].action_mse)) continue;
-          vlog.append({done, long(d), scores[d].action_mse, scores[d].state_mse});
+          if (root) vlog.append({done, long(d), scores[d].action_mse, scores[d].state_mse});
           const std::size_t f = family_index(data.sources[d].family);
           sa[f] += scores[d].action_mse, ss[f] += scores[d].state_mse, n[f] += 1;
         }
         for (std::size_t f = 0; f < n.size(); ++f)
           if (n[f] > 0) row.action_mse[f] = sa[f] / n[f], row.state_mse[f] = ss[f] / n[f];
       }
-      log.append(row);
+      if (root) log.append(row);
       const std::size_t active = family_index(plan.stages()[std::size_t(r.stage)].family);
       progress.update((done - first) * B, {{"stage", double(r.stage)}, {"loss", row.loss},
                                            {"val_action", row.action_mse[active]}});
       acc = Row{};
       in_row = 0;
       t0 = std::chrono::steady_clock::now(), batches_timed = 0;
+      double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all, at a row
+      if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
+      if (stopping > 0 && !stop.requested()) run::StopSignal::request(SIGTERM);
       if (stage_end && !plan.mixed())
         save(dir.file("stage-" + std::to_string(r.stage) + "-" + plan.stages()[std::size_t(r.stage)].family +
                       ".safetensors"));
       if (done >= next_ckpt || stop.requested() || trainer.finished()) {
-        log.sync(), vlog.sync();
+        if (root) log.sync(), vlog.sync();
         save(ckpt);
         next_ckpt = (done / every_ckpt + 1) * every_ckpt;
       }
       if (stop.requested()) break;
     }
-    write_plot(dir.file("pretraining.svg"), log, data, plan,
+    if (root)
+      write_plot(dir.file("pretraining.svg"), log, data, plan,
                "ODM pretraining (preset " + s.preset + ", seed " + std::to_string(s.seed) + ")");
   } catch (const pretrain::NonFiniteError& e) {
-    std::fprintf(stderr, "odm pretrain: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
-                 std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+    const std::string why = std::string("odm pretrain: stopped: ") + e.what() + "\nthe last good checkpoint is " +
+                            (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
+    if (ranks > 1) comm.abort(why);  // the other ranks may wait in a collective: end them all
+    std::fprintf(stderr, "%s\n", why.c_str());
     return 1;
   }
   if (stop.requested()) {

@@ -5,10 +5,13 @@
 
 #include <string>
 
+#include "odm/dist/communicator.hpp"
+
 namespace odm::examples {
 
-// odm pretrain --config FILE --out DIR [...]: the run (docs/pretraining.md).
-int pretrain(int argc, char** argv);
+// odm pretrain --config FILE --out DIR [...]: the run (docs/pretraining.md). Under `mpirun -np R`
+// `comm` holds the R ranks: the batch's shards are shared out, rank 0 alone prints and writes.
+int pretrain(int argc, char** argv, dist::Communicator& comm);
 
 // Whether a checkpoint is a pretraining run's (its odm.algo is "pretrain").
 bool is_pretrain_checkpoint(const std::string& path);

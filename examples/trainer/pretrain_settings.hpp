@@ -48,6 +48,7 @@ struct PretrainSettings {
   bool paper_order = true, expert_first = true, curriculum = true;
   double validation_fraction = 0.05;
   long validation_batches = 8, validate_every = 500, checkpoint_every = 500, log_every = 10;
+  long shards = 1;  // micro-batches per batch; under mpirun -np R: R unless given (docs/design/0048)
   std::vector<PretrainStageEntry> stages;
 };
 
@@ -191,6 +192,9 @@ inline const std::vector<PretrainKey>& pretrain_keys() {
       whole("validate_every", &PretrainSettings::validate_every, 1, 1L << 40, "batches between validations (also at every stage end)"),
       whole("checkpoint_every", &PretrainSettings::checkpoint_every, 1, 1L << 40, "batches between checkpoints (rounded up to log_every)"),
       whole("log_every", &PretrainSettings::log_every, 1, 1L << 20, "batches a progress.csv row averages"),
+      whole("shards", &PretrainSettings::shards, 1, 4096,
+            "micro-batches a batch is split into, each with its own sampling streams; must divide batch "
+            "(under mpirun -np R: a multiple of R, default R, the ranks share them out)"),
   };
   return keys;
 }

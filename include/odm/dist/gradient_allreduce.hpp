@@ -52,9 +52,32 @@ class GradientAllreduce {
         std::fill(buffer_.begin() + std::ptrdiff_t(at), buffer_.begin() + std::ptrdiff_t(at + n), S(0));
       at += n;
     }
+    reduce_mean(comm_.size());
+  }
+
+  // Gradient accumulation over micro-batches ("shards"), then one collective: clear() once,
+  // accumulate() after each backward (adds the current gradients and touched flags into the
+  // buffer), reduce_mean(count) sums the buffers over the ranks and writes sum / count back as the
+  // gradients (count: the micro-batches over all ranks); clear() leaves the extra values alone. Accumulation adds in call order on a
+  // rank and the collective adds in rank order (MpiCommunicator's ordered reduction), so R ranks
+  // of one micro-batch each give the same bits as one process of R micro-batches.
+  void clear() { std::fill(buffer_.begin(), buffer_.begin() + std::ptrdiff_t(gradient_values_), S(0)); }
+  void accumulate() {
+    std::size_t at = 0;
+    for (const auto& p : params_) {
+      const std::size_t n = std::size_t(p.size());
+      if (!p.frozen() && p.touched()) {
+        buffer_[at] = S(1);
+        S* b = buffer_.data() + at + 1;
+        for (std::size_t i = 0; i < n; ++i) b[i] += p.slot->grad[i];
+      }
+      at += n + 1;
+    }
+  }
+  void reduce_mean(int count) {
     comm_.sum(std::span<S>(buffer_));  // the extra values too
-    const S scale = S(1) / S(comm_.size());
-    at = 0;
+    const S scale = S(1) / S(count);
+    std::size_t at = 0;
     for (const auto& p : params_) {
       const std::size_t n = std::size_t(p.size());
       const bool any = buffer_[at++] > S(0);

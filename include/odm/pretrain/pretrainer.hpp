@@ -13,6 +13,12 @@
 // AdamW skips untouched parameters entirely (value, moments, step count; docs/design/0040), so
 // every other body's tensors and Adam state stay bit-equal while the backbone always trains.
 //
+// Data parallel (docs/design/0064, 0048): with `shards` > 1 a batch of B windows is split into
+// shards of B / shards windows, each drawn from its own sampler streams, whose gradients are
+// averaged (one collective per batch, dist::GradientAllreduce); the ranks of a communicator share
+// the shards out, so `mpirun -np R` with R shards gives the bits of one process with R shards.
+// Every rank draws the same datasets (the mixing engine is replicated) and holds every parameter.
+//
 // Observations are normalised with one set of statistics per body, pooled over its pioneers'
 // training episodes (the held-out episodes are normalised with the same numbers), so every
 // pioneer of a body speaks the same units and the pretrained policy can act through one
@@ -32,6 +38,8 @@
 
 #include "odm/data/dataset.hpp"
 #include "odm/data/window_sampler.hpp"
+#include "odm/dist/communicator.hpp"
+#include "odm/dist/gradient_allreduce.hpp"
 #include "odm/io/state_stream.hpp"
 #include "odm/model/odm_model.hpp"
 #include "odm/optim/adam.hpp"
@@ -71,6 +79,9 @@ struct PretrainerConfig {
   // having no episode step count; docs/design/0046), so the pretrained policy sees at acting
   // time the embedding rows it learned; false: the step within the episode (the paper's).
   bool timesteps_from_window = true;
+  // Micro-batches of B / shards windows a batch is split into (each with its own sampler
+  // streams); a data-parallel job's ranks take shards / ranks each. 1: one batch of B, as before.
+  Index shards = 1;
 };
 
 struct StepResult {
@@ -93,11 +104,13 @@ template <class S>
 class Pretrainer {
  public:
   // The model and sources must outlive the trainer; sources are not resized after this.
+  // With a communicator of R ranks (same model, sources and config on each), rank r trains shards
+  // [r shards / R, (r + 1) shards / R) of every batch.
   Pretrainer(model::OdmModel<S>& model, std::vector<PretrainSource>& sources, Curriculum curriculum,
-             PretrainerConfig config)
+             PretrainerConfig config, dist::Communicator& comm = dist::single_process())
       : model_(&model), sources_(&sources), plan_(std::move(curriculum)), config_(config),
         optimizer_(nn::parameters<S>(model), {.lr = config.optim.lr, .weight_decay = config.optim.weight_decay}),
-        rng_(config.seed ^ 0x9E3779B97F4A7C15ull) {
+        rng_(config.seed ^ 0x9E3779B97F4A7C15ull), comm_(&comm) {
     const std::string op = "odm::pretrain::Pretrainer";
     config_.loss.validate();
     if (!(config_.optim.lr > 0) || !(config_.optim.min_lr >= 0) || config_.optim.warmup < 0 ||
@@ -106,6 +119,12 @@ class Pretrainer {
     if (config_.validation_batches < 1)
       throw ValueError(op + ": validation_batches " + std::to_string(config_.validation_batches) + ", allowed >= 1");
     if (sources.empty()) throw ValueError(op + ": no datasets");
+    const Index B = plan_.spec().batch, R = comm.size();
+    if (config_.shards < 1 || B % config_.shards != 0 || config_.shards % R != 0)
+      throw ValueError(op + ": shards " + std::to_string(config_.shards) + " must divide the batch (" +
+                       std::to_string(B) + " windows) and be a multiple of the ranks (" + std::to_string(R) + ")");
+    local_shards_ = config_.shards / R;
+    first_shard_ = comm.rank() * local_shards_;
     const Index T = model.window();
     for (std::size_t d = 0; d < sources.size(); ++d) {
       const PretrainSource& s = sources[d];
@@ -136,17 +155,24 @@ class Pretrainer {
                            " of family '" + sources[std::size_t(p.dataset)].family + "'");
       }
     pool_statistics();
-    const Index B = plan_.spec().batch;
+    // Shard k of dataset d has its own stream; shard 0's is the one an unsharded run has.
     for (std::size_t d = 0; d < sources.size(); ++d) {
-      data::WindowSamplerConfig sc{.batch = B, .window = T, .return_scale = 1.0,
-                                   .normalize_observations = true, .seed = config.seed * 1000003 + d};
-      samplers_.emplace_back(sources[d].train, sc);
+      data::WindowSamplerConfig sc{.batch = B / config_.shards, .window = T, .return_scale = 1.0,
+                                   .normalize_observations = true, .seed = 0};
+      for (Index j = 0; j < local_shards_; ++j) {
+        sc.seed = config.seed * 1000003 + d + std::uint64_t(first_shard_ + j) * kShardStride;
+        samplers_.emplace_back(sources[d].train, sc);
+      }
       if (sources[d].validation.steps() > 0) {
-        sc.seed = validation_seed(d);
+        sc.seed = validation_seed(d, first_shard_);
         validators_.emplace_back(std::make_unique<data::WindowSampler>(sources[d].validation, sc));
       } else {
         validators_.emplace_back(nullptr);
       }
+    }
+    if (config_.shards > 1) {  // the losses ride in the gradient collective
+      allreduce_.emplace(nn::parameters<S>(model), comm, 3);
+      allreduce_->broadcast_parameters();
     }
     const long total = plan_.total_batches();
     if (config_.optim.schedule == ScheduleKind::cosine) {
@@ -180,18 +206,34 @@ class Pretrainer {
     r.stage = plan_.stage_of(batch_);
     r.dataset = plan_.dataset_for(batch_, rng_);
     BodyGraph& bg = graph_for(r.dataset);
-    load(bg, samplers_[std::size_t(r.dataset)].sample());
     r.lr = lr_at(batch_);
     optimizer_.set_lr(r.lr);
-    bg.g.forward();
-    r.loss = double(bg.loss.total.value()(0, 0));
-    r.imitation = double(bg.loss.imitation.value()(0, 0));
-    r.prediction = double(bg.loss.prediction.value()(0, 0));
-    if (!std::isfinite(r.loss))
-      throw NonFiniteError(where(r) + ": the loss is " + std::to_string(r.loss) + " (imitation " +
-                           std::to_string(r.imitation) + ", prediction " + std::to_string(r.prediction) +
-                           ")" + first_non_finite_parameter());
-    bg.g.backward(bg.loss.total);
+    if (allreduce_) allreduce_->clear();
+    S sums[3] = {S(0), S(0), S(0)};  // loss, imitation, prediction over this rank's shards
+    for (Index j = 0; j < local_shards_; ++j) {
+      load(bg, samplers_[std::size_t(r.dataset * local_shards_ + j)].sample());
+      bg.g.forward();
+      r.loss = double(bg.loss.total.value()(0, 0));
+      r.imitation = double(bg.loss.imitation.value()(0, 0));
+      r.prediction = double(bg.loss.prediction.value()(0, 0));
+      if (!std::isfinite(r.loss))
+        throw NonFiniteError(where(r) + (config_.shards > 1 ? " shard " + std::to_string(first_shard_ + j) : "") +
+                             ": the loss is " + std::to_string(r.loss) + " (imitation " + std::to_string(r.imitation) +
+                             ", prediction " + std::to_string(r.prediction) + ")" + first_non_finite_parameter());
+      bg.g.backward(bg.loss.total);
+      if (allreduce_) {
+        allreduce_->accumulate();
+        sums[0] += bg.loss.total.value()(0, 0), sums[1] += bg.loss.imitation.value()(0, 0);
+        sums[2] += bg.loss.prediction.value()(0, 0);
+      }
+    }
+    if (allreduce_) {  // the mean over every shard of every rank
+      std::copy(sums, sums + 3, allreduce_->extra().begin());
+      allreduce_->reduce_mean(int(config_.shards));
+      const auto e = allreduce_->extra();
+      const double n = double(config_.shards);
+      r.loss = double(e[0]) / n, r.imitation = double(e[1]) / n, r.prediction = double(e[2]) / n;
+    }
     r.grad_norm = config_.optim.clip_norm > 0 ? optim::clip_grad_norm(optimizer_.params(), config_.optim.clip_norm)
                                               : optim::clip_grad_norm(optimizer_.params(), 1e300);
     if (!std::isfinite(r.grad_norm)) {
@@ -213,23 +255,35 @@ class Pretrainer {
   // validation_batches x B windows each time (its sampler restarts from a fixed seed), weighted
   // by kept cells. Forward only: no parameter or optimizer state changes.
   std::vector<ValidationScore> validate() {
-    std::vector<ValidationScore> out(sources_->size());
+    // Per dataset: kept-cell-weighted sums of both MSEs and the cells, summed over the shards
+    // (shard by shard from 0, then over the ranks in rank order: the same bits for any split).
+    std::vector<double> sums(4 * sources_->size(), 0.0);
     for (std::size_t d = 0; d < sources_->size(); ++d) {
       if (!validators_[d]) continue;
       data::WindowSampler& v = *validators_[d];
-      v.reseed(validation_seed(d));
       BodyGraph& bg = graph_for(Index(d));
-      double sa = 0, ss = 0, na = 0, ns = 0;
-      for (Index i = 0; i < config_.validation_batches; ++i) {
-        load(bg, v.sample());
-        bg.g.forward();
-        const double ka = double(bg.loss.kept_actions().values().count());
-        const double ks = double(bg.loss.kept_states().values().count());
-        sa += ka * double(bg.loss.imitation.value()(0, 0)), na += ka;
-        ss += ks * double(bg.loss.prediction.value()(0, 0)), ns += ks;
+      for (Index j = 0; j < local_shards_; ++j) {
+        v.reseed(validation_seed(d, first_shard_ + j));
+        double sa = 0, ss = 0, na = 0, ns = 0;
+        for (Index i = 0; i < config_.validation_batches; ++i) {
+          load(bg, v.sample());
+          bg.g.forward();
+          const double ka = double(bg.loss.kept_actions().values().count());
+          const double ks = double(bg.loss.kept_states().values().count());
+          sa += ka * double(bg.loss.imitation.value()(0, 0)), na += ka;
+          ss += ks * double(bg.loss.prediction.value()(0, 0)), ns += ks;
+        }
+        double* out = sums.data() + 4 * d;
+        out[0] += sa, out[1] += na, out[2] += ss, out[3] += ns;
       }
-      out[d] = {na > 0 ? sa / na : std::numeric_limits<double>::quiet_NaN(),
-                ns > 0 ? ss / ns : std::numeric_limits<double>::quiet_NaN()};
+    }
+    if (comm_->size() > 1) comm_->sum(std::span<double>(sums));
+    std::vector<ValidationScore> out(sources_->size());
+    for (std::size_t d = 0; d < sources_->size(); ++d) {
+      if (!validators_[d]) continue;
+      const double* x = sums.data() + 4 * d;
+      out[d] = {x[1] > 0 ? x[0] / x[1] : std::numeric_limits<double>::quiet_NaN(),
+                x[3] > 0 ? x[2] / x[3] : std::numeric_limits<double>::quiet_NaN()};
     }
     if (!plan_.mixed()) {
       const Index stage = current_stage();
@@ -242,10 +296,11 @@ class Pretrainer {
   // With the model's tensors and the optimizer's state (io::save_checkpoint) that is all a run is.
   void save_state(io::StateWriter& w) const {
     w.u64("pretrain.batch", std::uint64_t(batch_));
-    w.u64("pretrain.datasets", samplers_.size());
+    w.u64("pretrain.datasets", sources_->size());
     w.engine("pretrain.rng", rng_);
-    for (std::size_t d = 0; d < samplers_.size(); ++d)
-      samplers_[d].save_state(w, "pretrain.sampler." + std::to_string(d));
+    for (std::size_t d = 0; d < sources_->size(); ++d)
+      for (Index j = 0; j < local_shards_; ++j)
+        samplers_[d * std::size_t(local_shards_) + std::size_t(j)].save_state(w, sampler_key(d, first_shard_ + j));
   }
   void load_state(io::StateReader& r) {
     const std::uint64_t b = r.u64("pretrain.batch");
@@ -253,12 +308,13 @@ class Pretrainer {
       throw ValueError("odm::pretrain::Pretrainer::load_state: batch " + std::to_string(b) +
                        " is past this curriculum's " + std::to_string(plan_.total_batches()));
     const std::uint64_t n = r.u64("pretrain.datasets");
-    if (n != samplers_.size())
+    if (n != sources_->size())
       throw ValueError("odm::pretrain::Pretrainer::load_state: the run had " + std::to_string(n) +
-                       " datasets, this one has " + std::to_string(samplers_.size()));
+                       " datasets, this one has " + std::to_string(sources_->size()));
     r.engine("pretrain.rng", rng_);
-    for (std::size_t d = 0; d < samplers_.size(); ++d)
-      samplers_[d].load_state(r, "pretrain.sampler." + std::to_string(d));
+    for (std::size_t d = 0; d < sources_->size(); ++d)
+      for (Index j = 0; j < local_shards_; ++j)
+        samplers_[d * std::size_t(local_shards_) + std::size_t(j)].load_state(r, sampler_key(d, first_shard_ + j));
     batch_ = long(b);
   }
 
@@ -288,7 +344,13 @@ class Pretrainer {
   static std::string dims(Index K, Index n, Index m, Index x) {
     return std::to_string(K) + ", " + std::to_string(n) + ", " + std::to_string(m) + ", " + std::to_string(x);
   }
-  std::uint64_t validation_seed(std::size_t d) const { return config_.seed * 7919 + 104729 + d; }
+  static constexpr std::uint64_t kShardStride = 0x5851F42D4C957F2Dull;  // shard k's seeds: + k * this
+  std::uint64_t validation_seed(std::size_t d, Index shard) const {
+    return config_.seed * 7919 + 104729 + d + std::uint64_t(shard) * kShardStride;
+  }
+  static std::string sampler_key(std::size_t d, Index shard) {  // shard 0's: an unsharded run's key
+    return "pretrain.sampler." + std::to_string(d) + (shard == 0 ? "" : ".shard" + std::to_string(shard));
+  }
   std::string where(const StepResult& r) const {
     const PretrainSource& s = (*sources_)[std::size_t(r.dataset)];
     return "batch " + std::to_string(r.batch) + " (stage '" + plan_.stages()[std::size_t(r.stage)].family +
@@ -339,7 +401,8 @@ class Pretrainer {
   BodyGraph& graph_for(Index d) {
     const PretrainSource& s = (*sources_)[std::size_t(d)];
     auto& slot = graphs_[s.train.body.name];
-    if (!slot) slot = std::make_unique<BodyGraph>(*model_, s, plan_.spec().batch, model_->window(), config_.loss);
+    if (!slot)
+      slot = std::make_unique<BodyGraph>(*model_, s, plan_.spec().batch / config_.shards, model_->window(), config_.loss);
     return *slot;
   }
   // Between stages the previous stage's graphs are dropped (a Unimal curriculum has many bodies).
@@ -386,7 +449,10 @@ class Pretrainer {
   optim::AdamW<S> optimizer_;
   std::optional<optim::CosineWithWarmup> cosine_;
   std::mt19937_64 rng_;
-  std::vector<data::WindowSampler> samplers_;
+  dist::Communicator* comm_;
+  Index local_shards_ = 1, first_shard_ = 0;
+  std::optional<dist::GradientAllreduce<S>> allreduce_;  // shards > 1 only
+  std::vector<data::WindowSampler> samplers_;  // dataset d's local shard j at d * local_shards_ + j
   std::vector<std::unique_ptr<data::WindowSampler>> validators_;
   std::map<std::string, std::unique_ptr<BodyGraph>> graphs_;
   std::map<std::string, data::Statistics> statistics_;
