@@ -25,12 +25,14 @@ if [ "${1:-}" = "--all" ]; then
   cmake --build build/sanitize -j"$(nproc)"
   exec ctest --preset sanitize -j"$(nproc)" --timeout 900
 fi
-targets=(odm_trainer env_info
-  run_test run_inputs_fuzz_test io_test io_safetensors_test io_checkpoint_test io_safetensors_fuzz_test
-  io_state_stream_test env_snapshot_test mujoco_env_test mujoco_unimal_test mujoco_snapshot_test
-  mujoco_mjcf_fuzz_test rl_ppo_test rl_window_test core_thread_pool_test data_hdf5_test data_hdf5_fuzz_test)
-# odm render's own test, where OSMesa was found (the trainer's render commands run either way).
+# The test executables are groups of test files (tests/CMakeLists.txt, docs/design/0059); these
+# hold exactly the input-facing files.
+targets=(odm_trainer env_info run_tests io_tests rl_input_tests)
 known_targets="$(cmake --build build/sanitize --target help)"  # whole: grep -q on a pipe cuts it (SIGPIPE)
+for t in mujoco_input_tests data_file_tests; do  # where MuJoCo and HDF5 were found
+  if grep -q " $t\$" <<< "$known_targets"; then targets+=("$t"); fi
+done
+# odm render's own test, where OSMesa was found (the trainer's render commands run either way).
 if grep -q ' mujoco_render_test$' <<< "$known_targets"; then
   targets+=(mujoco_render_test)
 fi

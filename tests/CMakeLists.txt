@@ -1,43 +1,63 @@
 find_package(GTest 1.12 REQUIRED)
 include(GoogleTest)
 
-# One executable per test file, so they compile in parallel and a change rebuilds one.
-function(odm_test name)
-  add_executable(${name} ${name}.cpp)
+# Test files share executables by area (docs/design/0059): a group's files compile a few at a time
+# as one unit (CMake's unity build), so the templates they all instantiate (graphs, layers, PPO)
+# are compiled once per unit instead of once per file: about half the CPU of one executable per
+# file, which CI's 30 minutes on 2 cores need. -DODM_UNITY_TESTS=OFF compiles every file alone
+# (same executables, same tests). A file that includes support/allocation_counter.hpp brings the
+# counter's replacement operator new into its group's executable.
+option(ODM_UNITY_TESTS "compile each test group's files a few at a time as one unit" ON)
+set_source_files_properties(support/allocation_counter.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+function(odm_test_group name)
+  cmake_parse_arguments(G "" "BATCH" "FILES;LIBS;DEFINES" ${ARGN})
+  if(NOT G_BATCH)
+    set(G_BATCH 4)
+  endif()
+  set(sources)
+  set(counts OFF)
+  foreach(f IN LISTS G_FILES)
+    if(NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f}.cpp)
+      continue()
+    endif()
+    list(APPEND sources ${f}.cpp)
+    file(STRINGS ${CMAKE_CURRENT_SOURCE_DIR}/${f}.cpp hit REGEX "support/allocation_counter[.]hpp")
+    if(hit)
+      set(counts ON)
+    endif()
+  endforeach()
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(${name} ${sources})
+  if(counts)
+    target_sources(${name} PRIVATE support/allocation_counter.cpp)
+  endif()
+  set_target_properties(${name} PROPERTIES UNITY_BUILD ${ODM_UNITY_TESTS} UNITY_BUILD_BATCH_SIZE ${G_BATCH})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  target_compile_definitions(${name} PRIVATE ODM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden")
-  target_link_libraries(${name} PRIVATE odm::odm odm_warnings GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE ODM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/golden" ${G_DEFINES})
+  target_link_libraries(${name} PRIVATE odm::odm odm_warnings GTest::gtest GTest::gtest_main ${G_LIBS})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
+# One file alone in its executable.
+function(odm_test name)
+  odm_test_group(${name} FILES ${name} ${ARGN})
+endfunction()
 
-odm_test(core_thread_pool_test)
-odm_test(gemm_test)
-odm_test(ad_elementwise_test)
-odm_test(ad_transcendental_test)
-odm_test(ad_matmul_test)
-odm_test(ad_reduce_test)
-odm_test(ad_softmax_test)
-odm_test(ad_layer_norm_test)
-odm_test(ad_shape_test)
-odm_test(ad_losses_test)
-odm_test(ad_graph_test)
+find_package(Threads REQUIRED)
+odm_test_group(ad_tests FILES gemm_test ad_elementwise_test ad_transcendental_test ad_matmul_test ad_reduce_test
+  ad_softmax_test ad_layer_norm_test ad_shape_test ad_losses_test ad_graph_test ad_custom_node_test
+  ad_edge_shapes_test)
+# Alone: it configures Eigen (EIGEN_RUNTIME_NO_MALLOC, its own eigen_assert) before including it,
+# which other files of one executable must not see (their inline Eigen code would differ).
 odm_test(ad_no_malloc_test)
-odm_test(ad_custom_node_test)
-odm_test(ad_edge_shapes_test)
-odm_test(nn_test)
-odm_test(nn_attention_test)
-odm_test(nn_dropout_test)
-odm_test(optim_test)
-odm_test(readme_example_test)
-odm_test(io_test)
-odm_test(nn_parameters_test)
-odm_test(optim_torch_test)
-odm_test(io_safetensors_test)
-odm_test(io_checkpoint_test)
-odm_test(io_safetensors_fuzz_test)
-odm_test(io_state_stream_test)
-odm_test(run_test)
-odm_test(run_inputs_fuzz_test)
+odm_test_group(nn_tests FILES nn_test nn_attention_test nn_dropout_test nn_parameters_test optim_test
+  readme_example_test)
+odm_test(optim_torch_test)  # alone: EIGEN_RUNTIME_NO_MALLOC, as ad_no_malloc_test
+# What the sanitizer half of CI runs (scripts/test_sanitized.sh): files, checkpoints, run state.
+odm_test_group(io_tests FILES io_test io_safetensors_test io_checkpoint_test io_safetensors_fuzz_test
+  io_state_stream_test)
+odm_test_group(run_tests FILES run_test run_inputs_fuzz_test core_thread_pool_test LIBS Threads::Threads)
 
 # Compile-time shape checks: each case must fail to compile with its message.
 get_target_property(ODM_EIGEN_INCLUDE Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
@@ -115,12 +135,8 @@ add_test(NAME torch.transformer_golden
 set_tests_properties(torch.transformer_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 
 # The environment library (odm::env): contract, pure C++ body, wrappers, vector environment.
-find_package(Threads REQUIRED)
-foreach(name env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test
-    env_snapshot_test)
-  odm_test(${name})
-  target_link_libraries(${name} PRIVATE Threads::Threads)
-endforeach()
+odm_test_group(env_tests FILES env_morphology_test env_planar_reacher_test env_vector_test env_normalize_test
+  LIBS Threads::Threads)
 
 # A type that misses part of the Environment concept is told which part.
 odm_compile_fail(environment_ environment_concept.cpp
@@ -131,14 +147,11 @@ odm_compile_fail(environment_ environment_concept.cpp
 
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
-  foreach(name mujoco_env_test mujoco_bodies_test mujoco_unimal_test mujoco_snapshot_test mujoco_worlds_test
-               mujoco_gym_constants_test mujoco_mjcf_fuzz_test)
-    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${name}.cpp)
-      odm_test(${name})
-      target_link_libraries(${name} PRIVATE odm_mujoco Threads::Threads)
-      target_compile_definitions(${name} PRIVATE ODM_DATA_DIR="${ODM_DATA_DIR}")
-    endif()
-  endforeach()
+  odm_test_group(mujoco_tests FILES mujoco_bodies_test mujoco_worlds_test mujoco_gym_constants_test
+    LIBS odm_mujoco Threads::Threads DEFINES ODM_DATA_DIR="${ODM_DATA_DIR}")
+  # The sanitized ones: the adapter, the Unimal loader, snapshots, hostile MJCF.
+  odm_test_group(mujoco_input_tests FILES mujoco_env_test mujoco_unimal_test mujoco_snapshot_test
+    mujoco_mjcf_fuzz_test LIBS odm_mujoco Threads::Threads DEFINES ODM_DATA_DIR="${ODM_DATA_DIR}")
   # odm render's parts (docs/design/0065): skips (77) where no OpenGL context can be made.
   if(TARGET odm_render)
     add_executable(mujoco_render_test mujoco_render_test.cpp)
@@ -162,15 +175,9 @@ if(TARGET odm_mujoco)
 endif()
 
 # Reinforcement learning (odm::rl): GAE and rollouts, policies, the PPO loss and trainer.
-odm_test(rl_gae_test)
-odm_test(rl_policy_test)
-odm_test(rl_ppo_loss_test)
-odm_test(rl_ppo_test)
-target_link_libraries(rl_ppo_test PRIVATE Threads::Threads)
-odm_test(rl_learning_test)
-target_link_libraries(rl_learning_test PRIVATE Threads::Threads)
-odm_test(rl_window_test)
-target_link_libraries(rl_window_test PRIVATE Threads::Threads)
+odm_test_group(rl_tests FILES rl_gae_test rl_policy_test rl_ppo_loss_test rl_learning_test LIBS Threads::Threads)
+# The sanitized ones: PPO and its windows, environment snapshots (exact resume).
+odm_test_group(rl_input_tests FILES rl_ppo_test rl_window_test env_snapshot_test BATCH 3 LIBS Threads::Threads)
 
 # The library guide's examples (docs/guide.md), briefly: they train and report an evaluation.
 if(TARGET ppo_reacher)
@@ -472,31 +479,21 @@ if(TARGET odm_trainer AND TARGET odm_hdf5)
 endif()
 
 # The ODM model (issue 13): small executables, the model's TUs compile slowly.
-odm_test(model_gradient_test)
-odm_test(model_masking_test)
-odm_test(model_bodies_test)
-odm_test(model_acting_test)
-odm_test(rl_odm_policy_test)
-target_link_libraries(rl_odm_policy_test PRIVATE Threads::Threads)
+odm_test_group(model_tests FILES model_gradient_test model_masking_test model_bodies_test model_acting_test
+  rl_odm_policy_test rl_windowed_actor_test BATCH 3 LIBS Threads::Threads)
 add_executable(model_golden_dump model_golden_dump.cpp)
 target_include_directories(model_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(model_golden_dump PRIVATE odm::odm odm_warnings)
 add_test(NAME torch.model_golden
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_model_golden.sh $<TARGET_FILE:model_golden_dump>)
 set_tests_properties(torch.model_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
-odm_test(rl_windowed_actor_test)
-target_link_libraries(rl_windowed_actor_test PRIVATE Threads::Threads)
 
 # Offline datasets (odm::data): the sampler needs only the header-only core; the files need
 # odm::hdf5. The h5py checks skip when /usr/bin/python3 cannot import h5py (python3-h5py).
 odm_test(data_sampler_test)
 if(TARGET odm_hdf5)
-  foreach(name data_hdf5_test data_hdf5_fuzz_test)
-    odm_test(${name})
-    target_link_libraries(${name} PRIVATE odm_hdf5)
-  endforeach()
-  target_compile_definitions(data_hdf5_test PRIVATE
-    ODM_H5PY_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/data/h5py_interop.py")
+  odm_test_group(data_file_tests FILES data_hdf5_test data_hdf5_fuzz_test LIBS odm_hdf5
+    DEFINES ODM_H5PY_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/data/h5py_interop.py")
 endif()
 
 # Data-parallel training over MPI (odm::mpi, issue 20): 2 ranks on this machine under mpirun.
@@ -523,9 +520,7 @@ if(TARGET odm_mpi)
 endif()
 
 # Pretraining (issue 15): the loss, the trainer (curriculum, freezing, resume, refusals).
-odm_test(pretrain_loss_test)
-odm_test(pretrain_trainer_test)
-target_link_libraries(pretrain_trainer_test PRIVATE Threads::Threads)
+odm_test_group(pretrain_tests FILES pretrain_loss_test pretrain_trainer_test LIBS Threads::Threads)
 if(TARGET odm_hdf5)
   add_executable(pretrain_fixture_datasets pretrain_fixture_datasets.cpp)
   target_include_directories(pretrain_fixture_datasets PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -25,7 +25,7 @@
 extern "C" const char* __lsan_default_suppressions() { return "leak:libhdf5_serial.so\nleak:libhdf5.so\n"; }
 
 namespace odm::data {
-namespace {
+namespace hdf5_fuzz {  // named: its helpers share a unity unit with data_hdf5_test (0059)
 
 namespace fs = std::filesystem;
 using Bytes = std::vector<char>;
@@ -197,5 +197,5 @@ TEST(DatasetFileFuzz, EveryTruncationIsRefused) {
   }
 }
 
-}  // namespace
+}  // namespace hdf5_fuzz
 }  // namespace odm::data

@@ -32,7 +32,7 @@ Body body(Index limit) {
   return Body(PlanarReacher(c), limit);
 }
 
-RowMatrix<double> actions_at(int t, Index copies, Index na) {
+RowMatrix<double> normalize_actions_at(int t, Index copies, Index na) {
   std::mt19937_64 rng(500 + std::uint64_t(t));
   std::uniform_real_distribution<double> u(-1, 1);
   RowMatrix<double> a(copies, na);
@@ -135,7 +135,7 @@ TEST(NormalizeObservation, StatisticsAndOutputsMatchADirectComputation) {
   norm.reset(11);
   RowMatrix<double> seen = raw.flat_observations();
   for (int t = 0; t < 15; ++t) {  // crosses two autoresets
-    const RowMatrix<double> a = actions_at(t, copies, m.flat_action_size());
+    const RowMatrix<double> a = normalize_actions_at(t, copies, m.flat_action_size());
     raw.step(a);
     norm.step(a);
     RowMatrix<double> grown(seen.rows() + copies, seen.cols());
@@ -189,11 +189,11 @@ TEST(NormalizeObservation, FrozenStatisticsStayAndCheckpointsRestoreThem) {
   VectorEnv<Body> inner([](Index) { return body(8); }, copies, 2);
   NormalizeObservation norm(inner);
   norm.reset(4);
-  for (int t = 0; t < 10; ++t) norm.step(actions_at(t, copies, norm.morphology().flat_action_size()));
+  for (int t = 0; t < 10; ++t) norm.step(normalize_actions_at(t, copies, norm.morphology().flat_action_size()));
   const RunningMeanStd::State saved = norm.state();
 
   norm.set_training(false);
-  for (int t = 0; t < 5; ++t) norm.step(actions_at(t, copies, norm.morphology().flat_action_size()));
+  for (int t = 0; t < 5; ++t) norm.step(normalize_actions_at(t, copies, norm.morphology().flat_action_size()));
   EXPECT_EQ(norm.state().count, saved.count);
   EXPECT_EQ(norm.state().mean, saved.mean);
 
@@ -205,14 +205,14 @@ TEST(NormalizeObservation, FrozenStatisticsStayAndCheckpointsRestoreThem) {
   norm.reset(99);
   restored.reset(99);
   for (int t = 0; t < 5; ++t) {
-    const RowMatrix<double> a = actions_at(t, copies, norm.morphology().flat_action_size());
+    const RowMatrix<double> a = normalize_actions_at(t, copies, norm.morphology().flat_action_size());
     norm.step(a);
     restored.step(a);
     EXPECT_EQ(norm.flat_observations(), restored.flat_observations());
   }
   // Training again moves them.
   norm.set_training(true);
-  norm.step(actions_at(0, copies, norm.morphology().flat_action_size()));
+  norm.step(normalize_actions_at(0, copies, norm.morphology().flat_action_size()));
   EXPECT_EQ(norm.state().count, saved.count + copies);
 }
 
@@ -274,7 +274,7 @@ TEST(ScaleReward, MatchesADirectComputationAcrossEpisodeEnds) {
   std::vector<double> returns(copies, 0.0), seen;
   Index ends = 0;
   for (int t = 0; t < 11; ++t) {
-    const RowMatrix<double> a = actions_at(t, copies, scaled.morphology().flat_action_size());
+    const RowMatrix<double> a = normalize_actions_at(t, copies, scaled.morphology().flat_action_size());
     raw.step(a);
     scaled.step(a);
     for (Index i = 0; i < copies; ++i) {
@@ -326,7 +326,7 @@ TEST(VectorWrappers, StackAndSatisfyTheConcept) {
   NormalizeObservation norm(inner);
   ScaleReward both(norm, 0.99);
   both.reset(1);
-  both.step(actions_at(0, 2, both.morphology().flat_action_size()));
+  both.step(normalize_actions_at(0, 2, both.morphology().flat_action_size()));
   EXPECT_EQ(both.flat_observations(), norm.flat_observations());
   EXPECT_EQ(norm.statistics().count(), 4.0);  // reset and one step, two copies each
   EXPECT_EQ(both.statistics().count(), 2.0);
@@ -337,7 +337,7 @@ TEST(VectorWrappers, SteadyStateStepAllocatesNothing) {
   NormalizeObservation norm(inner);
   ScaleReward both(norm, 0.99);
   both.reset(2);
-  const RowMatrix<double> a = actions_at(0, 4, both.morphology().flat_action_size());
+  const RowMatrix<double> a = normalize_actions_at(0, 4, both.morphology().flat_action_size());
   for (int t = 0; t < 12; ++t) both.step(a);
   long steady = 0, copying = 0;
   {

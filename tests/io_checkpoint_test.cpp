@@ -13,17 +13,17 @@
 namespace odm::io {
 namespace {
 
-struct ScratchDir {
+struct CheckpointScratchDir {
   std::filesystem::path path = std::filesystem::temp_directory_path() /
                                ("odm_checkpoint_test_" + std::to_string(::getpid()));
-  ScratchDir() { std::filesystem::create_directories(path); }
-  ~ScratchDir() {
+  CheckpointScratchDir() { std::filesystem::create_directories(path); }
+  ~CheckpointScratchDir() {
     std::error_code ec;
     std::filesystem::remove_all(path, ec);
   }
 };
-std::string scratch(const std::string& name) {
-  static ScratchDir dir;
+std::string checkpoint_scratch(const std::string& name) {
+  static CheckpointScratchDir dir;
   return (dir.path / name).string();
 }
 
@@ -66,7 +66,7 @@ template <class S>
 void resume_is_exact() {
   Trainer<S> a(1);
   a.train(5);
-  const std::string path = scratch(std::string("resume_") + typeid(S).name() + ".safetensors");
+  const std::string path = checkpoint_scratch(std::string("resume_") + typeid(S).name() + ".safetensors");
   save_checkpoint<S>(path, a.model, a.adam, {{"config", "{\"widths\":[3,6,2]}"}, {"obs_mean", "0.5 0.25"}});
   Trainer<S> b(2);  // different weights, fresh optimizer
   const Metadata meta = load_checkpoint<S>(path, b.model, b.adam);
@@ -85,7 +85,7 @@ TEST(Checkpoint, DoubleTrainingResumesBitForBit) { resume_is_exact<double>(); }
 TEST(Checkpoint, LayoutIsAPyTorchStateDict) {
   Trainer<float> a(1);
   a.train(1);
-  const std::string path = scratch("layout.safetensors");
+  const std::string path = checkpoint_scratch("layout.safetensors");
   save_checkpoint<float>(path, a.model, a.adam);
   const auto f = SafetensorsFile::read(path);
   EXPECT_EQ(f.find("linears.0.weight")->shape, (std::vector<std::uint64_t>{6, 3}));  // out x in
@@ -109,7 +109,7 @@ TEST(Checkpoint, MissingTensorIsNamedAndModelUntouched) {
   std::mt19937_64 rng(4);
   small.reset(rng);
   big.reset(rng);
-  const std::string path = scratch("small.safetensors");
+  const std::string path = checkpoint_scratch("small.safetensors");
   save_checkpoint<float>(path, small);
   const auto before = values_of(big);
   const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<float>(path, big); });
@@ -139,7 +139,7 @@ struct NamedOptim {
 
 TEST(Checkpoint, ExtraTensorIsNamedUnlessAllowed) {
   nn::Mlp<double> big({3, 4, 4, 2}), small({3, 4, 4});
-  const std::string path = scratch("extra.safetensors");
+  const std::string path = checkpoint_scratch("extra.safetensors");
   save_checkpoint<double>(path, big);
   const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<double>(path, small); });
   // small is big's first layers: everything it has fits, the rest is extra
@@ -158,7 +158,7 @@ TEST(Checkpoint, DtypeMismatchIsRefusedOrConvertedOnRequest) {
   nn::Mlp<double> d({3, 4, 2});
   std::mt19937_64 rng(5);
   d.reset(rng);
-  const std::string path = scratch("double.safetensors");
+  const std::string path = checkpoint_scratch("double.safetensors");
   save_checkpoint<double>(path, d);
   nn::Mlp<float> f({3, 4, 2});
   const auto before = values_of(f);
@@ -175,9 +175,9 @@ TEST(Checkpoint, DtypeMismatchIsRefusedOrConvertedOnRequest) {
 TEST(Checkpoint, OptimizerStateErrorsLeaveEverythingUntouched) {
   Trainer<float> a(1);
   a.train(2);
-  const std::string path = scratch("opt.safetensors");
+  const std::string path = checkpoint_scratch("opt.safetensors");
   save_checkpoint<float>(path, a.model, a.adam);
-  const std::string model_only = scratch("model_only.safetensors");
+  const std::string model_only = checkpoint_scratch("model_only.safetensors");
   save_checkpoint<float>(model_only, a.model);
 
   Trainer<float> b(2);
@@ -197,7 +197,7 @@ TEST(Checkpoint, OptimizerStateErrorsLeaveEverythingUntouched) {
   MetadataEntries meta = f.metadata();
   for (auto& [k, v] : meta)
     if (k == "optim.norms.0.bias.step") v = "2x";
-  const std::string bad = scratch("bad_step.safetensors");
+  const std::string bad = checkpoint_scratch("bad_step.safetensors");
   write_safetensors(bad, ts, meta);
   const std::string e = test::error_of<CheckpointError>([&] { load_checkpoint<float>(bad, b.model, b.adam); });
   EXPECT_NE(e.find("metadata 'optim.norms.0.bias.step' is '2x', not a step count"), std::string::npos) << e;
@@ -208,7 +208,7 @@ TEST(Checkpoint, OptimizerStateErrorsLeaveEverythingUntouched) {
 TEST(Checkpoint, NumbersInMetadataRoundTripExactly) {
   const std::vector<double> stats = {0.1, -1e-300, 12345.678901234567, 0, 5e-324, 1.7976931348623157e308};
   nn::Mlp<float> m({2, 2});
-  const std::string path = scratch("numbers.safetensors");
+  const std::string path = checkpoint_scratch("numbers.safetensors");
   save_checkpoint<float>(path, m, {{"obs_norm.mean", encode_numbers(stats)}, {"steps", "1000000"}});
   const Metadata meta = load_checkpoint<float>(path, m);
   EXPECT_EQ(decode_numbers(meta, "obs_norm.mean"), stats);
@@ -221,10 +221,10 @@ TEST(Checkpoint, NumbersInMetadataRoundTripExactly) {
 
 TEST(Checkpoint, ReservedNamesAreRefusedOnSave) {
   nn::Mlp<float> m({2, 2});
-  EXPECT_THROW(save_checkpoint<float>(scratch("r.safetensors"), m, {{"optim.kind", "x"}}), ValueError);
+  EXPECT_THROW(save_checkpoint<float>(checkpoint_scratch("r.safetensors"), m, {{"optim.kind", "x"}}), ValueError);
   NamedOptim bad;
-  EXPECT_THROW(save_checkpoint<float>(scratch("r.safetensors"), bad), ValueError);
-  EXPECT_FALSE(std::filesystem::exists(scratch("r.safetensors")));
+  EXPECT_THROW(save_checkpoint<float>(checkpoint_scratch("r.safetensors"), bad), ValueError);
+  EXPECT_FALSE(std::filesystem::exists(checkpoint_scratch("r.safetensors")));
 }
 
 }  // namespace

@@ -11,7 +11,7 @@
 
 #include "odm_mujoco/unimal.hpp"
 
-namespace {
+namespace unimal_test {  // named: its helpers share a unity unit with mujoco_env_test (0059)
 
 using namespace odm::mujoco;
 using odm::Index;
@@ -419,4 +419,4 @@ TEST(Unimal, AllHundredBodiesLoadAndStep) {
   EXPECT_EQ(bodies, 100);
 }
 
-}  // namespace
+}  // namespace unimal_test

@@ -6,6 +6,7 @@
 #include "odm/nn/attention.hpp"
 #include "odm/nn/embedding.hpp"
 #include "odm/nn/transformer.hpp"
+#include "support/module_slots.hpp"
 #include "support/test_support.hpp"
 
 namespace odm::nn {
@@ -16,15 +17,6 @@ using Eigen::MatrixXd;
 using V = std::vector<Var<double>>;
 using BoolRows = Eigen::Array<bool, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-template <class Module>
-std::vector<ad::Slot<double>*> slots(Module& m) {
-  std::vector<ad::Slot<double>*> out;
-  for (auto& p : parameters<double>(m)) {
-    p.slot->name = p.name;
-    out.push_back(p.slot);
-  }
-  return out;
-}
 
 // Attention written the obvious way, one (sequence, head, query) at a time.
 MatrixXd naive_attention(const MatrixXd& q, const MatrixXd& k, const MatrixXd& v, Index batch,
@@ -202,7 +194,7 @@ TEST(MultiHeadAttentionLayer, GradientsSelfAndCross) {
   const auto r = ad::check_gradients(
       [&](Graph<double>& g, const V& x) { return g.let(mha(x[0], x[1], AttentionContext{2, false, {}})); },
       {ad::input("x", test::random_matrix(4, 4, 16)), ad::input("memory", test::random_matrix(6, 4, 17))},
-      slots(mha));
+      test::module_slots(mha));
   EXPECT_TRUE(r.ok) << r.message;
   std::vector<std::string> names;
   for (auto& p : parameters<double>(mha)) names.push_back(p.name);
@@ -226,7 +218,7 @@ TEST(TransformerBlockLayer, GradientsOfEveryParameter) {
           ctx.key_mask->assign(keep);
           return block(g, x[0], ctx);
         },
-        {ad::input("x", test::random_matrix(6, 4, 19))}, slots(block));
+        {ad::input("x", test::random_matrix(6, 4, 19))}, test::module_slots(block));
     EXPECT_TRUE(r.ok) << r.message;
   }
 }
@@ -241,7 +233,7 @@ TEST(TransformerBlockLayer, CrossAttentionBlockGradients) {
         return block(g, x[0], AttentionContext{2, true, {}}, x[1], &cross);
       },
       {ad::input("x", test::random_matrix(6, 4, 21)), ad::input("memory", test::random_matrix(4, 4, 22))},
-      slots(block));
+      test::module_slots(block));
   EXPECT_TRUE(r.ok) << r.message;
   Graph<double> g;
   EXPECT_THROW((void)block(g, g.input(6, 4), AttentionContext{2}), UsageError);  // memory missing
@@ -259,7 +251,7 @@ TEST(TransformerStackLayer, NamesAndGradients) {
   EXPECT_EQ(names.back(), "ln_f.bias");
   const auto r = ad::check_gradients(
       [&](Graph<double>& g, const V& x) { return stack(g, x[0], AttentionContext{3, true, {}}); },
-      {ad::input("x", test::random_matrix(6, 4, 24))}, slots(stack));
+      {ad::input("x", test::random_matrix(6, 4, 24))}, test::module_slots(stack));
   EXPECT_TRUE(r.ok) << r.message;
 }
 
@@ -328,7 +320,7 @@ TEST(EmbeddingLayer, LookupGradientAndBadIndex) {
         idx.assign(Eigen::Vector4d(4, 0, 4, 2));
         return g.let(emb(idx) * 1.0);
       },
-      {}, slots(emb));
+      {}, test::module_slots(emb));
   EXPECT_TRUE(r.ok) << r.message;
   Graph<double> g;
   auto idx = g.indices(2);

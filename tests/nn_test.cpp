@@ -1,6 +1,7 @@
 // Layers: gradient checks in double through their own parameters, shapes, names, init.
 #include "odm/nn/init.hpp"
 #include "odm/nn/mlp.hpp"
+#include "support/module_slots.hpp"
 #include "support/test_support.hpp"
 
 namespace odm::nn {
@@ -9,15 +10,6 @@ using ad::Graph;
 using ad::Var;
 using V = std::vector<Var<double>>;
 
-template <class Module>
-std::vector<ad::Slot<double>*> slots(Module& m) {
-  std::vector<ad::Slot<double>*> out;
-  for (auto& p : parameters<double>(m)) {
-    p.slot->name = p.name;  // so a failure names the parameter
-    out.push_back(p.slot);
-  }
-  return out;
-}
 
 TEST(Linear, GradientAndPyTorchLayout) {
   std::mt19937_64 rng(1);
@@ -26,7 +18,7 @@ TEST(Linear, GradientAndPyTorchLayout) {
   EXPECT_EQ(lin.weight.rows(), 3);  // out x in, as torch.nn.Linear.weight
   EXPECT_EQ(lin.weight.cols(), 4);
   const auto r = ad::check_gradients([&](Graph<double>& g, const V& v) { return g.let(lin(v[0])); },
-                                     {ad::input("x", test::random_matrix(5, 4, 2))}, slots(lin));
+                                     {ad::input("x", test::random_matrix(5, 4, 2))}, test::module_slots(lin));
   EXPECT_TRUE(r.ok) << r.message;
 }
 
@@ -51,7 +43,7 @@ TEST(LayerNormLayer, GradientAndDefaults) {
   ln.weight.assign(test::random_matrix(1, 6, 4));
   ln.bias.assign(test::random_matrix(1, 6, 5));
   const auto r = ad::check_gradients([&](Graph<double>& g, const V& v) { return g.let(ln(v[0])); },
-                                     {ad::input("x", test::random_matrix(4, 6, 6))}, slots(ln));
+                                     {ad::input("x", test::random_matrix(4, 6, 6))}, test::module_slots(ln));
   EXPECT_TRUE(r.ok) << r.message;
 }
 
@@ -61,7 +53,7 @@ TEST(Mlp, GradientThroughEveryLayer) {
     Mlp<double> mlp({3, 5, 4, 2}, act);
     mlp.reset(rng);
     const auto r = ad::check_gradients([&](Graph<double>& g, const V& v) { return mlp(g, v[0]); },
-                                       {ad::input("x", test::random_matrix(6, 3, 8))}, slots(mlp));
+                                       {ad::input("x", test::random_matrix(6, 3, 8))}, test::module_slots(mlp));
     EXPECT_TRUE(r.ok) << r.message;
   }
 }
