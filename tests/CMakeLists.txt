@@ -171,6 +171,9 @@ odm_test(rl_learning_test)
 target_link_libraries(rl_learning_test PRIVATE Threads::Threads)
 odm_test(rl_window_test)
 target_link_libraries(rl_window_test PRIVATE Threads::Threads)
+# MetaMorph over many bodies at once (padded layout, its policy, learning on two reacher sizes).
+odm_test(rl_metamorph_test)
+target_link_libraries(rl_metamorph_test PRIVATE Threads::Threads)
 
 # The library guide's examples (docs/guide.md), briefly: they train and report an evaluation.
 if(TARGET ppo_reacher)

@@ -7,6 +7,9 @@
 // clip((flat - mean) / sqrt(var + eps), +-clip). The grid and exteroception are rebuilt from the
 // normalised flat vector through the morphology's layout, so both forms agree (masked cells stay
 // 0). freeze with set_training(false) for evaluation; state()/load_state() for checkpoints.
+// Given `normalized_columns` c, only the first c flat entries are counted and rewritten, the rest
+// pass through: the many-bodies layout (padded_layout.hpp) puts proprioception first and its
+// exteroception and padding flags after it, and MetaMorph normalises proprioception only.
 //
 // It holds a reference to the inner environment, which must outlive it and must not be stepped
 // directly while wrapped.
@@ -27,10 +30,16 @@ template <VectorEnvironment V>
 class NormalizeObservation {
  public:
   explicit NormalizeObservation(V& inner, double clip = 10.0, double epsilon = 1e-8)
-      : inner_(inner), clip_(clip), epsilon_(epsilon), stats_(inner.morphology().flat_obs_size()) {
+      : NormalizeObservation(inner, clip, epsilon, inner.morphology().flat_obs_size()) {}
+  NormalizeObservation(V& inner, double clip, double epsilon, Index normalized_columns)
+      : inner_(inner), clip_(clip), epsilon_(epsilon), stats_(normalized_columns) {
     if (!(clip > 0) || !(epsilon >= 0))
       throw ValueError("odm::env::NormalizeObservation: clip must be positive and epsilon "
                        "non-negative");
+    if (normalized_columns < 0 || normalized_columns > inner.morphology().flat_obs_size())
+      throw ValueError("odm::env::NormalizeObservation: normalized_columns " +
+                       std::to_string(normalized_columns) + " outside [0, " +
+                       std::to_string(inner.morphology().flat_obs_size()) + "]");
     const std::size_t n = std::size_t(inner.size());
     observations_.resize(n);
     finals_.resize(n);
@@ -70,19 +79,22 @@ class NormalizeObservation {
   void set_communicator(dist::Communicator* comm) { stats_.set_communicator(comm); }
   RunningMeanStd::State state() const { return stats_.state(); }
   void load_state(const RunningMeanStd::State& s) { stats_.load_state(s); }
+  Index normalized_columns() const { return stats_.dim(); }  // the first ones; the rest pass
   double clip() const { return clip_; }
   double epsilon() const { return epsilon_; }
 
   // Normalises one observation in place with the current statistics (without updating them).
   void normalize(Observation& o) const {
-    if (o.flat.size() != stats_.dim())
+    if (o.flat.size() != inner_.morphology().flat_obs_size())
       throw ShapeError("odm::env::NormalizeObservation::normalize: observation has " +
                        std::to_string(o.flat.size()) + " flat entries, expected " +
-                       std::to_string(stats_.dim()));
-    o.flat = ((o.flat - stats_.mean()).array() / (stats_.var().array() + epsilon_).sqrt())
-                 .cwiseMax(-clip_)
-                 .cwiseMin(clip_)
-                 .matrix();
+                       std::to_string(inner_.morphology().flat_obs_size()));
+    const Index c = stats_.dim();
+    o.flat.head(c) = ((o.flat.head(c) - stats_.mean()).array() /
+                      (stats_.var().array() + epsilon_).sqrt())
+                         .cwiseMax(-clip_)
+                         .cwiseMin(clip_)
+                         .matrix();
     unflatten(o);
   }
 
@@ -117,7 +129,7 @@ class NormalizeObservation {
   }
 
   void refresh(bool stepped) {
-    if (training_) stats_.update(inner_.flat_observations());
+    if (training_) stats_.update(inner_.flat_observations().leftCols(stats_.dim()));
     for (Index i = 0; i < size(); ++i) {
       Observation& o = observations_[std::size_t(i)];
       o.flat = inner_.flat_observations().row(i).transpose();
