@@ -237,6 +237,7 @@ inline std::vector<Setting> make_table() {
        [](const S& s) { return std::to_string(s.ppo.epochs); }, ""});
   ppo_real("lr", {"learning_rate"}, &rl::PpoConfig::lr, 0, 1, "[0, 1]", "Adam's learning rate (SB3's learning_rate)");
   ppo_switch("anneal_lr", {}, &rl::PpoConfig::anneal_lr, "anneal the learning rate linearly to 0 over the run (CleanRL; SB3: constant)");
+  ppo_switch("cosine_lr", {}, &rl::PpoConfig::cosine_lr, "MetaMorph's half-cosine learning rate to 0 over the run, after its warm-up (preset metamorph)");
   ppo_real("gamma", {}, &rl::PpoConfig::gamma, 0, 1, "[0, 1]", "discount factor");
   ppo_real("lambda", {"gae_lambda"}, &rl::PpoConfig::lambda, 0, 1, "[0, 1]", "GAE's lambda (SB3's gae_lambda)");
   loss_real("clip", {"clip_range"}, &rl::PpoLossOptions::clip, 0, inf, "> 0", "PPO's ratio clip epsilon (SB3's clip_range)");
@@ -293,12 +294,13 @@ inline std::vector<Setting> make_flags() {
       flag("unimal", "text", "a path", "(none)", "train on a Unimal MJCF file instead of --body"),
       flag("task", "text", "flat, vt, obstacles (then :name=value,...)", "flat",
            "a Unimal body's world: flat ground, variable terrain or obstacles, new each episode (docs/design/0054)"),
-      flag("preset", "choice", "sb3, paper", "sb3", "the defaults under everything else: SB3's PPO or the ODM paper's table"),
+      flag("preset", "choice", "sb3, paper, metamorph", "sb3", "the defaults under everything else: SB3's PPO, the ODM paper's table or MetaMorph's PPO (--algo metamorph's default)"),
       flag("config", "text", "a path", "(none)", "a settings file applied over the body's (key = value lines)"),
       flag("body_settings", "switch", "true, false", "true", "apply the body's shipped settings file"),
       flag("out", "text", "a path", "runs/<body>", "the run directory (odm collect: the collection's folder, default runs/pioneers/<body>)"),
       flag("resume", "text", "a path", "(none)", "continue the run of this checkpoint, bit for bit (odm collect: the collection folder to continue)"),
-      flag("algo", "choice", "ppo", "ppo", "the algorithm"),
+      flag("algo", "choice", "ppo, metamorph", "ppo", "the algorithm: PPO with an MLP, or MetaMorph's transformer (--unimal DIR: all its bodies at once)"),
+      flag("metamorph_model", "text", "W,L,F[,X]", "128,5,1024", "--algo metamorph: width, layers, feed-forward width[, exteroception width] (MetaMorph's 128,5,1024)"),
       flag("list_settings", "switch", "", "", "print every setting's value in effect and where it came from, then exit"),
       flag("overwrite", "switch", "true, false", "false", "replace the run already in --out (without it, such a run is refused)"),
       flag("help", "switch", "", "", "print this help"),

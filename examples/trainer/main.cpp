@@ -36,6 +36,7 @@
 #include "command_line.hpp"
 #include "eval_command.hpp"
 #include "job.hpp"
+#include "metamorph_command.hpp"
 #include "pretrain_command.hpp"
 #include "render_command.hpp"
 #include "odm/io/progress.hpp"
@@ -178,11 +179,14 @@ int train(int argc, char** argv, examples::Job& job) {
     std::fputs(examples::train_reference_markdown().c_str(), stdout);
     return 0;
   }
+  if (cl.flag("algo", "ppo") == "metamorph" ||
+      (cl.flags.count("resume") && examples::is_metamorph_checkpoint(cl.flags.at("resume"))))
+    return examples::train_metamorph(argc, argv, ranks);
   const std::string body =
       examples::body_name(cl.flag("body", ""), cl.flag("unimal", ""), cl.flag("task", "flat"));
   const std::string algo = cl.flag("algo", "ppo");
   if (algo != "ppo")
-    throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo; "
+    throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo, metamorph; "
                                 "'random' has nothing to train, use odm eval --algo random)");
   const std::string resume = cl.flag("resume", "");
   Resolved resolved = resolve_settings(cl, body);

@@ -54,11 +54,12 @@ class MultiBodyEnv {
     std::function<E(Index)> make;  // called with a running instance number of that body
   };
 
-  // tokens: K of the layout; 0 takes the largest body's. exteroception false leaves the bodies'
+  // tokens, slots: K and m of the layout; 0 takes the largest body's (a policy evaluated on one of
+  // its bodies alone gives its training layout's). exteroception false leaves the bodies'
   // exteroception out of the layout (x = 0: MetaMorph on flat ground sees proprioception only).
   // Throws ValueError naming the body whose shape does not fit (more tokens than K, another n or x).
   MultiBodyEnv(std::vector<BodySpec> bodies, Index copies, int threads, Index tokens = 0,
-               bool exteroception = true)
+               bool exteroception = true, Index slots = 0)
       : threads_(checked_threads(copies, threads)), exteroception_(exteroception) {
     if (bodies.empty()) throw ValueError("odm::env::MultiBodyEnv: no bodies given");
     ThreadPool::global().reserve(threads_);
@@ -73,7 +74,7 @@ class MultiBodyEnv {
       body.morph.validate();
       bodies_.push_back(std::move(body));
     }
-    layout_ = fit_layout(tokens);
+    layout_ = fit_layout(tokens, slots);
     for (Body& b : bodies_) b.flags = flags_of(b.morph);
     morph_ = layout_.morphology("bodies(" + std::to_string(bodies_.size()) + ")");
     // Each slot's bounds: the widest any body gives it ([-1, 1] where no body has the slot).
@@ -292,7 +293,7 @@ class MultiBodyEnv {
     return used;
   }
 
-  PaddedLayout fit_layout(Index tokens) const {
+  PaddedLayout fit_layout(Index tokens, Index slots) const {
     const Morphology& first = bodies_.front().morph;
     PaddedLayout l{tokens, first.obs_per_joint, 0, exteroception_ ? first.extero : 0};
     Index largest = 0;
@@ -304,6 +305,10 @@ class MultiBodyEnv {
       throw ValueError("odm::env::MultiBodyEnv: tokens must be >= 0 (0: the largest body's), got " +
                        std::to_string(tokens));
     if (tokens == 0) l.tokens = largest;
+    if (slots < 0 || (slots > 0 && slots < l.slots))
+      throw ValueError("odm::env::MultiBodyEnv: slots " + std::to_string(slots) + " is below a body's " +
+                       std::to_string(l.slots) + " action slots per token");
+    if (slots > 0) l.slots = slots;
     for (const Body& b : bodies_) {
       const std::string who = "odm::env::MultiBodyEnv: body '" + b.name + "' ";
       if (const Index used = used_tokens(b.morph); used > l.tokens)

@@ -34,6 +34,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <numbers>
 #include <numeric>
 #include <random>
 #include <span>
@@ -126,8 +127,8 @@ class Ppo {
   // One rollout and one update; resets the environment with the seed on the first call.
   const IterationStats& iterate() {
     using Clock = std::chrono::steady_clock;
-    if (config_.anneal_lr && planned_iterations_ <= 0)
-      throw UsageError("odm::rl::Ppo: anneal_lr needs the run's length; call plan() or learn()");
+    if ((config_.anneal_lr || config_.cosine_lr) && planned_iterations_ <= 0)
+      throw UsageError("odm::rl::Ppo: anneal_lr and cosine_lr need the run's length; call plan() or learn()");
     if (!started_) {
       env_.reset(seed_ + std::uint64_t(first_copy_));
       buffer_.restart_episodes();  // windows start empty
@@ -466,6 +467,15 @@ class Ppo {
   }
 
   double current_lr() const {
+    if (config_.cosine_lr) {  // MetaMorph's get_iter_lr, iterations counted from 0
+      const double it = double(iteration_ - 1), total = double(planned_iterations_);
+      double lr = 0.5 * config_.lr * (1 + std::cos(std::numbers::pi * std::min(it / total, 1.0)));
+      if (it < config_.warmup_iterations) {
+        const double a = it / double(config_.warmup_iterations);
+        lr *= config_.warmup_factor * (1 - a) + a;
+      }
+      return lr;
+    }
     if (!config_.anneal_lr) return config_.lr;
     const double frac = 1.0 - double(iteration_ - 1) / double(planned_iterations_);
     return config_.lr * std::max(frac, 0.0);

@@ -18,6 +18,12 @@ struct PpoConfig {
   int epochs = 10;             // passes over the rollout per iteration
   double lr = 3e-4;
   bool anneal_lr = false;      // linear from lr to 0 over the run (CleanRL); SB3: constant
+  // MetaMorph's schedule (its utils/optimizer.py get_iter_lr): a half cosine from lr to 0 over
+  // the run's iterations, the first warmup_iterations scaled by a factor rising linearly from
+  // warmup_factor to 1. Exclusive with anneal_lr.
+  bool cosine_lr = false;
+  int warmup_iterations = 0;
+  double warmup_factor = 0.1;
   double gamma = 0.99;
   double lambda = 0.95;        // GAE
   PpoLossOptions loss{};       // eps, value clip, beta, eta_A, eta_C, entropy
@@ -62,6 +68,29 @@ struct PpoConfig {
     return c;
   }
 
+  // MetaMorph's PPO (agrimgupta92/metamorph config.py; FACTS.md): 32 copies (the caller's) x
+  // 2560 steps, minibatch 5120, 8 epochs, Adam lr 3e-4 (eps 1e-5) on a cosine with 5 warm-up
+  // iterations from 0.1, clip 0.2 for the ratio and the value, gamma 0.99, lambda 0.95, grad norm
+  // 0.5, no entropy bonus; its value loss 0.5 * VALUE_COEF 0.5 = 0.25 of the squared error; it
+  // ends an iteration's update once a minibatch's approx KL passes 0.2 (here 1.5 x target_kl).
+  // Observations (proprioception only) and rewards normalised, as its VecNormalize does.
+  static PpoConfig metamorph() {
+    PpoConfig c;
+    c.preset_name = "metamorph";
+    c.steps_per_env = 2560;
+    c.minibatch = 5120;
+    c.epochs = 8;
+    c.lr = 3e-4;
+    c.cosine_lr = true;
+    c.warmup_iterations = 5;
+    c.warmup_factor = 0.1;
+    c.loss = {.clip = 0.2, .clip_value = 0.2, .kl_coef = 0.0, .actor_coef = -1.0,
+              .critic_coef = 0.25, .entropy_coef = 0.0};
+    c.target_kl = 0.2 / 1.5;
+    c.normalize_observations = c.normalize_rewards = true;
+    return c;
+  }
+
   // Throws ValueError naming the first bad setting.
   void validate() const {
     auto bad = [](const std::string& what) { throw ValueError("odm::rl::PpoConfig: " + what); };
@@ -77,6 +106,9 @@ struct PpoConfig {
     if (!(weight_decay >= 0)) bad("weight_decay must be >= 0");
     if (!(normalization_clip > 0)) bad("normalization_clip must be > 0");
     if (shards < 1) bad("shards must be at least 1");
+    if (anneal_lr && cosine_lr) bad("anneal_lr and cosine_lr exclude each other");
+    if (warmup_iterations < 0) bad("warmup_iterations must be >= 0");
+    if (!(warmup_factor >= 0 && warmup_factor <= 1)) bad("warmup_factor must lie in [0, 1]");
     if (minibatch % shards != 0)
       bad("minibatch " + std::to_string(minibatch) + " must be a multiple of shards " +
           std::to_string(shards) + " (each shard gives an equal share)");
@@ -88,7 +120,8 @@ struct PpoConfig {
 inline PpoConfig ppo_preset(const std::string& name) {
   if (name == "sb3" || name == "default") return PpoConfig::sb3();
   if (name == "paper") return PpoConfig::paper();
-  throw ValueError("odm::rl::ppo_preset: unknown preset '" + name + "' (known: sb3, paper)");
+  if (name == "metamorph") return PpoConfig::metamorph();
+  throw ValueError("odm::rl::ppo_preset: unknown preset '" + name + "' (known: sb3, paper, metamorph)");
 }
 
 }  // namespace odm::rl
