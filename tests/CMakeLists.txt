@@ -174,6 +174,12 @@ target_link_libraries(rl_window_test PRIVATE Threads::Threads)
 # MetaMorph over many bodies at once (padded layout, its policy, learning on two reacher sizes).
 odm_test(rl_metamorph_test)
 target_link_libraries(rl_metamorph_test PRIVATE Threads::Threads)
+add_executable(metamorph_golden_dump metamorph_golden_dump.cpp)
+target_include_directories(metamorph_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(metamorph_golden_dump PRIVATE odm::odm odm_warnings Threads::Threads)
+add_test(NAME torch.metamorph_golden
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_metamorph_golden.sh $<TARGET_FILE:metamorph_golden_dump>)
+set_tests_properties(torch.metamorph_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 
 # The library guide's examples (docs/guide.md), briefly: they train and report an evaluation.
 if(TARGET ppo_reacher)
