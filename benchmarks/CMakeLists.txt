@@ -10,6 +10,10 @@ add_executable(bench_model bench_model.cpp)
 target_link_libraries(bench_model PRIVATE odm::odm odm_warnings benchmark::benchmark)
 target_include_directories(bench_model PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 
+# MetaMorph's model work in a PPO iteration, timed for benchmarks/compare_metamorph.py.
+add_executable(bench_metamorph bench_metamorph.cpp)
+target_link_libraries(bench_metamorph PRIVATE odm::odm odm_warnings)
+
 # The vector environment on a thread pool (issue 4, item 7).
 find_package(Threads REQUIRED)
 add_executable(bench_env bench_env.cpp)
