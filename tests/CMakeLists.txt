@@ -423,6 +423,11 @@ if(TARGET odm_trainer)
       ${CMAKE_CURRENT_BINARY_DIR}/odm_resume_exact_out reacher3_passive ${exact_total} ${exact_from})
   set_tests_properties(example.odm_resume_is_exact PROPERTIES
     PASS_REGULAR_EXPRESSION "final checkpoint identical" TIMEOUT 120)
+  add_test(NAME example.odm_metamorph_resume_is_exact
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/metamorph_resume_is_exact.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_metamorph_resume_out)
+  set_tests_properties(example.odm_metamorph_resume_is_exact PROPERTIES
+    PASS_REGULAR_EXPRESSION "final checkpoint identical" TIMEOUT 120)
   add_test(NAME example.odm_nan_stops_and_keeps_last_good_checkpoint
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/nan_fault.sh $<TARGET_FILE:odm_trainer>
       ${CMAKE_CURRENT_BINARY_DIR}/odm_nan_out)

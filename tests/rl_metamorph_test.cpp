@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <numbers>
 
 #include "odm/ad/gradient_check.hpp"
 #include "odm/ad/ops/gaussian.hpp"
@@ -221,6 +222,42 @@ TEST(MetamorphLearning, TwoReacherSizesAtOnceBeatRandomOnBoth) {
                 ppo.timesteps(), seconds, learned);
     EXPECT_GT(learned, r + 10.0) << "reacher" << links;
   }
+}
+
+// MetaMorph's schedule (utils/optimizer.py get_iter_lr): half cosine over the planned iterations,
+// the first warmup_iterations scaled by a factor rising linearly from warmup_factor to 1.
+TEST(MetamorphPreset, CosineLearningRateWithWarmUpAsMetaMorphComputesIt) {
+  const PpoConfig m = PpoConfig::metamorph();
+  EXPECT_EQ(m.steps_per_env, 2560);
+  EXPECT_EQ(m.minibatch, 5120);
+  EXPECT_EQ(m.epochs, 8);
+  EXPECT_TRUE(m.cosine_lr && m.normalize_observations && m.normalize_rewards);
+  EXPECT_EQ(m.loss.clip_value, 0.2);
+  EXPECT_EQ(ppo_preset("metamorph").preset_name, "metamorph");
+  Bodies venv({reacher(2)}, 2, 1);
+  MetamorphConfig mc;
+  mc.width = 4, mc.layers = 1, mc.ffn = 4, mc.extero_width = 2;
+  MetamorphActorCritic<float> policy(venv.morphology(), mc);
+  std::mt19937_64 init(0);
+  policy.reset(init);
+  PpoConfig c = m;
+  c.steps_per_env = 8, c.minibatch = 16, c.epochs = 1, c.warmup_iterations = 2;
+  Ppo ppo(venv, policy, c, 0);
+  std::vector<double> lrs;
+  ppo.learn(6 * 16, [&](const IterationStats& s) {
+    lrs.push_back(s.learning_rate);
+    return true;
+  });
+  ASSERT_EQ(lrs.size(), 6u);
+  const double pi = std::numbers::pi;
+  for (int i = 0; i < 6; ++i) {
+    double expected = 0.5 * 3e-4 * (1 + std::cos(pi * i / 6.0));
+    if (i < 2) expected *= 0.1 * (1 - i / 2.0) + i / 2.0;
+    EXPECT_NEAR(lrs[std::size_t(i)], expected, 1e-12) << "iteration " << i;
+  }
+  PpoConfig both = m;
+  both.anneal_lr = true;
+  EXPECT_NE(test::error_of<ValueError>([&] { both.validate(); }).find("exclude"), std::string::npos);
 }
 
 }  // namespace

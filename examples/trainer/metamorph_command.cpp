@@ -321,6 +321,7 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
       if (st.total_timesteps >= next_checkpoint) {
         log.sync();
         save(ckpt);
+        if (s.keep_checkpoints) save(file(("checkpoint-" + std::to_string(st.total_timesteps) + ".safetensors").c_str()));
         next_checkpoint = (st.total_timesteps / s.checkpoint_every + 1) * s.checkpoint_every;
       }
       return !stop.requested();
@@ -362,6 +363,16 @@ bool is_metamorph_checkpoint(const std::string& path) {
 int train_metamorph(int argc, char** argv, int ranks) {
   if (ranks > 1) throw std::invalid_argument("--algo metamorph runs in one process (no mpirun)");
   const TrainCommandLine cl = parse_train_command_line(argc, argv);
+  if (cl.help || cl.flag_switch("help", false)) {
+    std::printf("odm train --algo metamorph (--unimal DIR | --unimal FILE | --body NAME) [--steps N] [--envs N]\n"
+                "  [--preset metamorph] [--metamorph-model W,L,F[,X]] [--out DIR] [--resume CHECKPOINT] [settings]\n"
+                "MetaMorph's transformer trained with PPO; --unimal DIR trains every .xml in DIR at once\n"
+                "(docs/metamorph.md). The settings are odm train's (odm train --help lists them).\n");
+    return 0;
+  }
+  for (const char* f : {"config", "body_settings", "debug_inject_nan"})
+    if (cl.flags.count(f))
+      throw std::invalid_argument(std::string("--") + f + " is not offered with --algo metamorph; give settings as flags");
   const std::string resume = cl.flag("resume", "");
   std::optional<run::RunMetadata> resumed;
   Setup setup;
