@@ -257,7 +257,7 @@ if(TARGET odm_trainer)
     PASS_REGULAR_EXPRESSION "is a run of body 'reacher2', not 'reacher3'")
   foreach(case
       "unknown_body|train --body walker|unknown body 'walker'"
-      "unknown_preset|train --preset tuned|unknown preset 'tuned' \\(known: sb3, paper\\)"
+      "unknown_preset|train --preset tuned|unknown preset 'tuned' \\(known: sb3, paper, metamorph\\)"
       "unknown_flag|train --speed 3|unknown flag --speed"
       "unknown_command|fly|unknown command 'fly'"
       "missing_checkpoint|eval --checkpoint nowhere.safetensors|no file 'nowhere.safetensors'"
@@ -310,7 +310,7 @@ if(TARGET odm_trainer)
     "budget: --steps 10 -> 1024 steps: 1 iterations of 1024 \\(2 copies x 512 steps\\).*train 1024/1024 .*done at step 1024")
   add_test(NAME example.odm_help_describes_every_flag COMMAND odm_trainer train --help)
   set_tests_properties(example.odm_help_describes_every_flag PROPERTIES PASS_REGULAR_EXPRESSION
-    "--preset <choice> +the defaults under.*\\(default sb3. allowed sb3, paper\\).*--lambda <number> +GAE's lambda.*also gae_lambda.*--net-arch <widths>")
+    "--preset <choice> +the defaults under.*\\(default sb3. allowed sb3, paper, metamorph\\).*--lambda <number> +GAE's lambda.*also gae_lambda.*--net-arch <widths>")
   add_test(NAME example.odm_trainer_doc_is_current
     COMMAND bash -c "diff <(\"$0\" train --help-markdown) \"$1\" && echo 'docs/trainer.md is current'"
       $<TARGET_FILE:odm_trainer> ${PROJECT_SOURCE_DIR}/docs/trainer.md)
