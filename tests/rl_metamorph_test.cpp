@@ -57,7 +57,9 @@ TEST(MultiBodyEnv, PadsEachBodyIntoOneLayoutWithItsFlags) {
       EXPECT_EQ(f[l.action_flags_begin() + k], k < links ? 1.0 : 0.0);
     }
     for (Index c = 2 * 3; c < 3 * 3; ++c)
-      if (links == 2) EXPECT_EQ(f[c], 0.0) << "padded token of copy " << i;
+      if (links == 2) {
+        EXPECT_EQ(f[c], 0.0) << "padded token of copy " << i;
+      }
     // the body's own first observation, cell for cell
     env::PlanarReacherConfig rc;
     rc.links = links;
