@@ -175,9 +175,17 @@ if(TARGET odm_mujoco)
 endif()
 
 # Reinforcement learning (odm::rl): GAE and rollouts, policies, the PPO loss and trainer.
-odm_test_group(rl_tests FILES rl_gae_test rl_policy_test rl_ppo_loss_test rl_learning_test LIBS Threads::Threads)
+odm_test_group(rl_tests FILES rl_gae_test rl_policy_test rl_ppo_loss_test rl_learning_test rl_metamorph_test
+  LIBS Threads::Threads)
 # The sanitized ones: PPO and its windows, environment snapshots (exact resume).
 odm_test_group(rl_input_tests FILES rl_ppo_test rl_window_test env_snapshot_test BATCH 3 LIBS Threads::Threads)
+# MetaMorph against its PyTorch re-implementation (float64, strict state_dict).
+add_executable(metamorph_golden_dump metamorph_golden_dump.cpp)
+target_include_directories(metamorph_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(metamorph_golden_dump PRIVATE odm::odm odm_warnings Threads::Threads)
+add_test(NAME torch.metamorph_golden
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_metamorph_golden.sh $<TARGET_FILE:metamorph_golden_dump>)
+set_tests_properties(torch.metamorph_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 
 # The library guide's examples (docs/guide.md), briefly: they train and report an evaluation.
 if(TARGET ppo_reacher)
@@ -255,7 +263,7 @@ if(TARGET odm_trainer)
     PASS_REGULAR_EXPRESSION "is a run of body 'reacher2', not 'reacher3'")
   foreach(case
       "unknown_body|train --body walker|unknown body 'walker'"
-      "unknown_preset|train --preset tuned|unknown preset 'tuned' \\(known: sb3, paper\\)"
+      "unknown_preset|train --preset tuned|unknown preset 'tuned' \\(known: sb3, paper, metamorph\\)"
       "unknown_flag|train --speed 3|unknown flag --speed"
       "unknown_command|fly|unknown command 'fly'"
       "missing_checkpoint|eval --checkpoint nowhere.safetensors|no file 'nowhere.safetensors'"
@@ -308,7 +316,7 @@ if(TARGET odm_trainer)
     "budget: --steps 10 -> 1024 steps: 1 iterations of 1024 \\(2 copies x 512 steps\\).*train 1024/1024 .*done at step 1024")
   add_test(NAME example.odm_help_describes_every_flag COMMAND odm_trainer train --help)
   set_tests_properties(example.odm_help_describes_every_flag PROPERTIES PASS_REGULAR_EXPRESSION
-    "--preset <choice> +the defaults under.*\\(default sb3. allowed sb3, paper\\).*--lambda <number> +GAE's lambda.*also gae_lambda.*--net-arch <widths>")
+    "--preset <choice> +the defaults under.*\\(default sb3. allowed sb3, paper, metamorph\\).*--lambda <number> +GAE's lambda.*also gae_lambda.*--net-arch <widths>")
   add_test(NAME example.odm_trainer_doc_is_current
     COMMAND bash -c "diff <(\"$0\" train --help-markdown) \"$1\" && echo 'docs/trainer.md is current'"
       $<TARGET_FILE:odm_trainer> ${PROJECT_SOURCE_DIR}/docs/trainer.md)
@@ -420,6 +428,11 @@ if(TARGET odm_trainer)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/resume_is_exact.sh $<TARGET_FILE:odm_trainer>
       ${CMAKE_CURRENT_BINARY_DIR}/odm_resume_exact_out reacher3_passive ${exact_total} ${exact_from})
   set_tests_properties(example.odm_resume_is_exact PROPERTIES
+    PASS_REGULAR_EXPRESSION "final checkpoint identical" TIMEOUT 120)
+  add_test(NAME example.odm_metamorph_resume_is_exact
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/metamorph_resume_is_exact.sh $<TARGET_FILE:odm_trainer>
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_metamorph_resume_out)
+  set_tests_properties(example.odm_metamorph_resume_is_exact PROPERTIES
     PASS_REGULAR_EXPRESSION "final checkpoint identical" TIMEOUT 120)
   add_test(NAME example.odm_nan_stops_and_keeps_last_good_checkpoint
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/nan_fault.sh $<TARGET_FILE:odm_trainer>
