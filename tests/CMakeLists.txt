@@ -544,3 +544,6 @@ target_link_libraries(pretrain_loss_golden_dump PRIVATE odm::odm odm_warnings)
 add_test(NAME torch.pretrain_loss
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_pretrain_loss.sh $<TARGET_FILE:pretrain_loss_golden_dump>)
 set_tests_properties(torch.pretrain_loss PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# The Decision Transformer (docs/design/0070): gradient check, causal structure, bad input.
+odm_test(model_dt_test)

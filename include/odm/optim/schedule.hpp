@@ -2,6 +2,7 @@
 // use for the step()-th update, counted from 0). They match torch.optim.lr_scheduler:
 //   ConstantLr                 -> no scheduler
 //   LinearDecay{lr, floor, n}  -> LinearLR(start_factor=1, end_factor=floor/lr, total_iters=n)
+//   LinearWarmup{lr, w}        -> LambdaLR(lambda s: min((s + 1) / w, 1))
 //   CosineWithWarmup{...}      -> SequentialLR([LinearLR(start_factor=f, total_iters=w),
 //                                  CosineAnnealingLR(T_max=total-w, eta_min=floor)], [w])
 // (tests/torch/make_optim_golden.py). Use: optimizer.set_lr(schedule(step)); optimizer.step().
@@ -30,6 +31,18 @@ struct LinearDecay {
     if (steps <= 0) throw ValueError("odm::optim::LinearDecay: steps must be > 0");
     const double t = double(std::clamp(step, 0L, steps)) / double(steps);
     return lr + (floor - lr) * t;
+  }
+};
+
+// The Decision Transformer's warm-up: LambdaLR(lambda s: min((s + 1) / warmup, 1)), i.e. the
+// step-th update uses peak (step + 1) / warmup until step warmup - 1, then peak.
+struct LinearWarmup {
+  double peak;
+  long warmup;
+  double operator()(long step) const {
+    if (warmup <= 0) throw ValueError("odm::optim::LinearWarmup: warmup must be > 0");
+    if (step < 0) step = 0;
+    return peak * std::min(double(step + 1) / double(warmup), 1.0);
   }
 };
 

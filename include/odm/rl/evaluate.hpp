@@ -4,7 +4,8 @@
 // As SB3's evaluate_policy, copy i contributes (episodes + i) / N episodes, so the result is not
 // biased towards short episodes by counting whichever copies finish first. Actions are clipped to
 // the action bounds, as in training. An agent that keeps per-copy context (WindowedActor) is told
-// when all copies reset (reset_context) and when a copy's episode ends (episode_ended).
+// when all copies reset (reset_context) and when a copy's episode ends (episode_ended); one
+// conditioned on returns (DtAgent) is given each step's rewards (observe_rewards).
 #pragma once
 
 #include <cmath>
@@ -48,6 +49,7 @@ EvaluationResult evaluate(Env& env, A& agent, Index episodes, std::uint64_t seed
     agent.act(env.flat_observations(), rng, deterministic, actions);
     clip_to_bounds(env.morphology(), actions);
     env.step(actions);
+    if constexpr (requires { agent.observe_rewards(env.rewards()); }) agent.observe_rewards(env.rewards());
     for (Index i = 0; i < N; ++i) {
       const std::size_t c = std::size_t(i);
       if constexpr (requires { agent.episode_ended(i); })
