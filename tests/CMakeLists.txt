@@ -547,3 +547,5 @@ set_tests_properties(torch.pretrain_loss PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 
 
 # The Decision Transformer (docs/design/0070): gradient check, causal structure, bad input.
 odm_test(model_dt_test)
+# DT on a small noisy-expert reacher dataset: beats Random, follows its target return (seconds).
+odm_test(rl_dt_learning_test)
