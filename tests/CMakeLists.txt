@@ -549,3 +549,9 @@ set_tests_properties(torch.pretrain_loss PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 
 odm_test(model_dt_test)
 # DT on a small noisy-expert reacher dataset: beats Random, follows its target return (seconds).
 odm_test(rl_dt_learning_test)
+add_executable(dt_golden_dump dt_golden_dump.cpp)
+target_include_directories(dt_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(dt_golden_dump PRIVATE odm::odm odm_warnings)
+add_test(NAME torch.dt_golden
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_dt_golden.sh $<TARGET_FILE:dt_golden_dump>)
+set_tests_properties(torch.dt_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
