@@ -10,6 +10,11 @@ add_executable(bench_model bench_model.cpp)
 target_link_libraries(bench_model PRIVATE odm::odm odm_warnings benchmark::benchmark)
 target_include_directories(bench_model PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 
+# A Decision Transformer train step (issue 17, item 6); the tests' hopper-sized body.
+add_executable(bench_dt bench_dt.cpp)
+target_link_libraries(bench_dt PRIVATE odm::odm odm_warnings benchmark::benchmark)
+target_include_directories(bench_dt PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
 # The vector environment on a thread pool (issue 4, item 7).
 find_package(Threads REQUIRED)
 add_executable(bench_env bench_env.cpp)

@@ -4,11 +4,13 @@
 #   bash benchmarks/run_compare.sh [--update-doc docs/benchmarks.md]                kernels, 1 thread
 #   bash benchmarks/run_compare.sh --transformer [--update-doc docs/benchmarks.md]  block, 1 and 2 threads
 #   bash benchmarks/run_compare.sh --model [--update-doc docs/benchmarks.md]        ODM model, issue 13
+#   bash benchmarks/run_compare.sh --dt [--update-doc docs/baselines.md]            DT train step, issue 17
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake --preset release -DODM_BUILD_BENCHMARKS=ON >/dev/null
 targets="bench_ad bench_gemm bench_transformer"
 [[ "${1:-}" == "--model" ]] && targets=bench_model
+[[ "${1:-}" == "--dt" ]] && targets=bench_dt
 # shellcheck disable=SC2086
 cmake --build build/release --target $targets -j"$(nproc)"
 # The environment pins OpenBLAS to its AVX2 kernels (OPENBLAS_CORETYPE); unpinned here only, so
@@ -21,6 +23,12 @@ if [[ "${1:-}" == "--model" ]]; then
   exec env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE \
     MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=1073741824 \
     /usr/bin/python3 benchmarks/compare_model.py build/release/benchmarks/bench_model "$@"
+fi
+if [[ "${1:-}" == "--dt" ]]; then
+  shift
+  exec env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE \
+    MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=1073741824 \
+    /usr/bin/python3 benchmarks/compare_dt.py build/release/benchmarks/bench_dt "$@"
 fi
 if [[ "${1:-}" == "--transformer" ]]; then
   shift  # thread counts are set per run by the script itself

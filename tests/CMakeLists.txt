@@ -537,6 +537,11 @@ if(TARGET odm_hdf5)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/pretrain_end_to_end.sh $<TARGET_FILE:odm_trainer>
             $<TARGET_FILE:pretrain_fixture_datasets>)
   set_tests_properties(trainer.pretrain_end_to_end PROPERTIES TIMEOUT 300)
+  # odm train --algo dt end to end: Ctrl-C and --resume byte-identical, NaN, eval, bad input.
+  add_test(NAME trainer.dt_end_to_end
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/dt_end_to_end.sh $<TARGET_FILE:odm_trainer>
+            $<TARGET_FILE:pretrain_fixture_datasets>)
+  set_tests_properties(trainer.dt_end_to_end PROPERTIES TIMEOUT 300)
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
 target_include_directories(pretrain_loss_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -5,6 +5,8 @@
 //   odm train ... --resume runs/hopper/checkpoint.safetensors   (continue a run, bit for bit)
 //   odm eval  --checkpoint runs/hopper/checkpoint.safetensors --episodes 100 [--stochastic] [--json]
 //   odm eval  --body hopper --algo random --episodes 100        (the Random baseline)
+//   odm train --algo dt --dataset data/hopper/medium.hdf5        (the Decision Transformer, offline)
+//   odm eval  --algo dt --checkpoint runs/dt-.../checkpoint.safetensors --target-return 3600
 //   odm render --checkpoint runs/hopper/checkpoint.safetensors   (key frames and an mp4)
 //
 // A run is: settings resolved from one table (examples/common/settings.hpp: defaults, the body's
@@ -33,6 +35,7 @@
 #include "../common/settings.hpp"
 #include "body_settings.hpp"
 #include "collect_command.hpp"
+#include "dt_command.hpp"
 #include "command_line.hpp"
 #include "eval_command.hpp"
 #include "job.hpp"
@@ -182,7 +185,7 @@ int train(int argc, char** argv, examples::Job& job) {
       examples::body_name(cl.flag("body", ""), cl.flag("unimal", ""), cl.flag("task", "flat"));
   const std::string algo = cl.flag("algo", "ppo");
   if (algo != "ppo")
-    throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo; "
+    throw std::invalid_argument("--algo: '" + algo + "' cannot be trained here (known: ppo, dt; "
                                 "'random' has nothing to train, use odm eval --algo random)");
   const std::string resume = cl.flag("resume", "");
   Resolved resolved = resolve_settings(cl, body);
@@ -437,7 +440,7 @@ int main(int argc, char** argv) {
   if (command.empty() || command == "--help" || command == "-h") {
     std::printf("odm: train and evaluate policies on odm's bodies\n\n"
                 "usage: odm <command> [--flag value ...]\n"
-                "  train     train with PPO (odm train --help; under mpirun -np N, data-parallel)\n"
+                "  train     train with PPO (odm train --help; under mpirun -np N, data-parallel), or --algo dt\n"
                 "  pretrain  pretrain an ODM model on pioneers' datasets (odm pretrain --help)\n"
                 "  eval      evaluate a checkpoint or the Random baseline (odm eval --help)\n"
                 "  render    pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n"
@@ -448,6 +451,8 @@ int main(int argc, char** argv) {
   std::optional<examples::Job> job;
   try {
     job.emplace(argc, argv);
+    // Offline algorithms read their own flags (dt_command.hpp); PPO's settings table the rest.
+    if (command == "train" && examples::algo_flag(argc - 1, argv + 1) == "dt") return examples::train_dt(argc - 1, argv + 1);
     if (command == "train") return train(argc - 1, argv + 1, *job);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
     if (command == "pretrain") return examples::pretrain(argc - 1, argv + 1);
