@@ -12,7 +12,8 @@
 # 100000, the DT code's 10 x 10k). Resumable: a finished run or evaluation is skipped, an
 # unfinished run continues from its checkpoint (bit for bit), so the script can be killed and
 # started again. Environment: ODM (default build/release/examples/odm), SEEDS (default "0 1 2"),
-# BODIES, LEVELS, EPISODES (default 100), THREADS (default 1), WARMUP (default 10000, or STEPS / 10
+# BODIES, LEVELS, EPISODES (default 100), THREADS (default 1), TARGETS (both, or high: only the
+# DT code's higher target), WARMUP (default 10000, or STEPS / 10
 # when STEPS < 100000: a shortened run keeps the warm-up's share of the DT code's recipe).
 set -euo pipefail
 data="$(cd "$1" && pwd)"
@@ -24,10 +25,13 @@ bodies="${BODIES:-hopper halfcheetah walker2d}"
 levels="${LEVELS:-medium medium-replay medium-expert}"
 episodes="${EPISODES:-100}"
 threads="${THREADS:-1}"
+which_targets="${TARGETS:-both}"
 warmup="${WARMUP:-$(( steps < 100000 ? (steps / 10 > 0 ? steps / 10 : 1) : 10000 ))}"
 mkdir -p "$out"
 targets() {  # the DT code's evaluation targets (gym/experiment.py)
-  case "$1" in hopper) echo "3600 1800" ;; halfcheetah) echo "12000 6000" ;; walker2d) echo "5000 2500" ;; esac
+  local t
+  case "$1" in hopper) t="3600 1800" ;; halfcheetah) t="12000 6000" ;; walker2d) t="5000 2500" ;; esac
+  if [ "$which_targets" = high ]; then echo "${t%% *}"; else echo "$t"; fi
 }
 for body in $bodies; do
   for level in $levels; do

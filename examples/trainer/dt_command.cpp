@@ -259,6 +259,7 @@ int train_dt(int argc, char** argv) {
     m["odm.algo"] = "dt";
     m["odm.body"] = env_name;
     m["odm.dt.dataset_body"] = data.body.name;
+    m["odm.dt.act_dim"] = std::to_string(data.body.flat_action_size());
     m["odm.dt.settings"] = settings_text;
     m["odm.dt.obs_mean"] = io::encode_numbers(std::vector<double>(st.obs_mean.data(), st.obs_mean.data() + st.obs_mean.size()));
     m["odm.dt.obs_std"] = io::encode_numbers(std::vector<double>(st.obs_std.data(), st.obs_std.data() + st.obs_std.size()));
@@ -346,7 +347,8 @@ int evaluate_dt(const std::string& checkpoint, const std::string& body, double t
   return with_body(env_name, [&]<class E>(const Body<E>& b) {
     env::VectorEnv<E> venv(b.make, copies, 1);
     const env::Morphology& mo = venv.morphology();
-    check_same_body(mo, data_body, Index(mean.size()), mo.flat_action_size(), "--body " + env_name);
+    check_same_body(mo, data_body, Index(mean.size()), Index(meta.integer("odm.dt.act_dim", 1, 1 << 20)),
+                    "--body " + env_name);
     Model model(s.model_config(mo));
     io::load_checkpoint<float>(checkpoint, model, io::LoadOptions{.allow_extra = true});
     rl::DtAgent<float> agent(model, mo, Eigen::Map<const Eigen::VectorXd>(mean.data(), Index(mean.size())),

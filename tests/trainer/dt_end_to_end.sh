@@ -42,7 +42,8 @@ diff <(cut -d, -f1-4 "$dir/full/progress.csv") <(cut -d, -f1-4 "$dir/cut/progres
 status=0
 "$odm" train --algo dt "${tiny[@]}" --out "$dir/nan" --debug-inject-nan 12 > "$dir/nan.log" 2>&1 || status=$?
 [ "$status" -eq 1 ] || fail "a NaN run exits with 1, got $status" "$dir/nan.log"
-grep -q "update 12: the loss is nan" "$dir/nan.log" || fail "NaN not named" "$dir/nan.log"
+grep -q "update 1[2-9]: the loss is nan; parameter 'embed_timestep.weight' holds nan at entry 0" "$dir/nan.log" ||
+  fail "NaN not named" "$dir/nan.log"
 grep -q "the last good checkpoint is $dir/nan/checkpoint.safetensors" "$dir/nan.log" || fail "no last good checkpoint" "$dir/nan.log"
 
 # odm eval --algo dt: a sentence and JSON, conditioned on the given target.

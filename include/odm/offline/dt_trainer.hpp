@@ -93,7 +93,8 @@ class DtTrainer {
     graph_.g.forward();
     r.loss = double(graph_.loss->value()(0, 0));
     const std::string where = "odm::offline::DtTrainer: update " + std::to_string(step_);
-    if (!std::isfinite(r.loss)) throw DtNonFiniteError(where + ": the loss is " + std::to_string(r.loss));
+    if (!std::isfinite(r.loss))
+      throw DtNonFiniteError(where + ": the loss is " + std::to_string(r.loss) + first_non_finite_parameter());
     graph_.g.backward(*graph_.loss);
     r.grad_norm = optim::clip_grad_norm(optimizer_.params(), config_.clip_norm > 0 ? config_.clip_norm : 1e300);
     if (!std::isfinite(r.grad_norm)) {
@@ -123,6 +124,15 @@ class DtTrainer {
   }
 
  private:
+  std::string first_non_finite_parameter() const {
+    for (const auto& p : optimizer_.params())
+      for (Index i = 0; i < p.size(); ++i)
+        if (!std::isfinite(double(p.slot->value[i])))
+          return "; parameter '" + p.name + "' holds " + std::to_string(double(p.slot->value[i])) + " at entry " +
+                 std::to_string(i);
+    return "";
+  }
+
   static const data::Dataset& checked(const data::Dataset& d, const model::DtConfig& c) {
     const std::string op = "odm::offline::DtTrainer: dataset of body '" + d.body.name + "'";
     if (d.steps() == 0) throw ValueError(op + " has no steps");
