@@ -54,21 +54,23 @@ def torch_worker(threads):
         opt.step()
     for _ in range(5):
         step()
-    times = []
+    times, cpu = [], []
     for _ in range(5):
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - t0 < 0.5:
             step()
             n += 1
         times.append((time.perf_counter() - t0) / n)
-    print(json.dumps({"step": statistics.median(times)}))
+        cpu.append((time.process_time() - c0) / n)
+    print(json.dumps({"step": statistics.median(times), "cpu": statistics.median(cpu)}))
 
 
 def run_torch(threads):
     env = dict(os.environ, OPENBLAS_NUM_THREADS=str(threads), OMP_NUM_THREADS=str(threads))
     r = subprocess.run([sys.executable, __file__, "--torch-worker", str(threads)], env=env,
                        check=True, capture_output=True, text=True)
-    return json.loads(r.stdout)["step"]
+    out = json.loads(r.stdout)
+    return out["step"], out["cpu"]
 
 
 def run_odm(binary, threads):
@@ -76,7 +78,8 @@ def run_odm(binary, threads):
     r = subprocess.run([binary, "--benchmark_format=json", "--benchmark_min_time=2"], env=env,
                        check=True, capture_output=True, text=True)
     b = json.loads(r.stdout)["benchmarks"][0]
-    return b["real_time"] * {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
+    unit = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}[b["time_unit"]]
+    return b["real_time"] * unit, b["cpu_time"] * unit
 
 
 def main():
@@ -92,8 +95,8 @@ def main():
 
     import torch
     blas = torch_blas.require_fast_blas()
-    lines = ["| step | threads | odm (ms) | PyTorch (ms) | PyTorch / odm | target | met |",
-             "|---|---:|---:|---:|---:|---:|:---:|"]
+    lines = ["| step | threads | odm (ms) | PyTorch (ms) | PyTorch / odm | target | met | CPU time: odm, PyTorch (ms), ratio |",
+             "|---|---:|---:|---:|---:|---:|:---:|---|"]
     short = []
     for threads in [int(t) for t in args.threads.split(",")]:
         o_runs, t_runs = [], []
@@ -101,16 +104,18 @@ def main():
             print(f"{threads} thread(s), round {r + 1}/{args.rounds}", file=sys.stderr, flush=True)
             o_runs.append(run_odm(args.binary, threads))
             t_runs.append(run_torch(threads))
-        o, t = statistics.median(o_runs), statistics.median(t_runs)
+        o, t = statistics.median(r[0] for r in o_runs), statistics.median(r[0] for r in t_runs)
+        oc, tc = statistics.median(r[1] for r in o_runs), statistics.median(r[1] for r in t_runs)
         met = "yes" if t / o >= 2 else "**no**"
         if t / o < 2:
             short.append(f"{threads} thread(s)")
         lines.append(f"| DT train step, {BATCH} x {CONTEXT} steps | {threads} | {o * 1e3:.2f} | {t * 1e3:.2f} | "
-                     f"{t / o:.2f}x | 2x | {met} |")
+                     f"{t / o:.2f}x | 2x | {met} | {oc * 1e3:.2f}, {tc * 1e3:.2f}, {tc / oc:.2f}x |")
     meta = (f"torch {torch.__version__}, BLAS {', '.join(blas)}; width 128, 3 layers, 1 head, dropout 0.1, "
             f"n_s {NS}, n_a {NA}; sample + forward + backward + clip + AdamW; {args.rounds} alternating rounds, "
-            f"medians; odm rounds (ms) {', '.join(f'{x * 1e3:.2f}' for x in o_runs)}, "
-            f"PyTorch {', '.join(f'{x * 1e3:.2f}' for x in t_runs)} (last thread count)")
+            f"medians of wall time (the ratio the target is for) and of CPU time (this process's, which a "
+            f"loaded machine disturbs less); odm rounds (ms) {', '.join(f'{x[0] * 1e3:.2f}' for x in o_runs)}, "
+            f"PyTorch {', '.join(f'{x[0] * 1e3:.2f}' for x in t_runs)} (last thread count)")
     table = "\n".join(lines) + f"\n\n{meta}\n"
     if short:
         table += "\nBelow target: " + ", ".join(short) + "\n"

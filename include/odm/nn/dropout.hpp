@@ -16,6 +16,7 @@
 // gradient-checked in tests/nn_dropout_test.cpp). sample() allocates nothing.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <random>
 #include <string>
@@ -48,18 +49,20 @@ class Dropout {
     return m;
   }
 
-  // Training: each entry 0 with probability p, else 1 / (1 - p), drawn from the layer's RNG in
-  // row-major order. Eval (or p = 0): all ones.
+  // Training: each entry 0 with probability p, else 1 / (1 - p), one raw draw of the layer's RNG
+  // per entry in row-major order. Eval (or p = 0): all ones.
   void sample(const ad::Var<S>& m) {
     auto v = m.value();
     if (!training_ || p_ == 0) {
       v.setOnes();
       return;
     }
+    // An entry is dropped when a raw 64-bit draw falls below p 2^64 (probability p to 2^-53):
+    // a third of the cost of uniform_real_distribution, which a DT step draws 2.5M times.
     const S keep = S(1.0 / (1.0 - p_));
-    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const auto cut = std::uint64_t(std::ldexp(p_, 64));
     S* data = v.data();
-    for (Index i = 0; i < v.size(); ++i) data[i] = u(rng_) < p_ ? S(0) : keep;
+    for (Index i = 0; i < v.size(); ++i) data[i] = rng_() < cut ? S(0) : keep;
   }
 
   template <ad::Operand X>
