@@ -57,8 +57,9 @@ class Dropout {
       v.setOnes();
       return;
     }
-    // An entry is dropped when a raw 64-bit draw falls below p 2^64 (probability p to 2^-53):
-    // a third of the cost of uniform_real_distribution, which a DT step draws 2.5M times.
+    // An entry is dropped when a raw 64-bit draw falls below p 2^64 (probability p to 2^-53),
+    // without uniform_real_distribution's conversion: 13.6 against 15.3 ms CPU for the 2.5M
+    // entries of a DT step's masks; the engine itself is most of what remains.
     const S keep = S(1.0 / (1.0 - p_));
     const auto cut = std::uint64_t(std::ldexp(p_, 64));
     S* data = v.data();
