@@ -102,8 +102,11 @@ TEST(DecisionTransformer, ActionsSeeNeitherTheirOwnNorLaterActionsAndPaddingIsIn
   G.returns_to_go.value()(K + 0, 0) = 3.0;
   G.g.forward();
   const RowMatrix<double> after = G.action_pred.value();
-  for (Index r = 0; r < 2 * K; ++r)
-    if (r != K + 0) EXPECT_LT((before.row(r) - after.row(r)).cwiseAbs().maxCoeff(), 1e-12) << "row " << r;
+  for (Index r = 0; r < 2 * K; ++r) {
+    if (r != K + 0) {
+      EXPECT_LT((before.row(r) - after.row(r)).cwiseAbs().maxCoeff(), 1e-12) << "row " << r;
+    }
+  }
   G.actions.value().row(0).setConstant(2.0);  // window 0's first action: seen by its later steps
   G.g.forward();
   EXPECT_LT((before.row(0) - G.action_pred.value().row(0)).cwiseAbs().maxCoeff(), 1e-12);
