@@ -13,6 +13,10 @@ target_include_directories(bench_model PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 # MetaMorph's model work in a PPO iteration, timed for benchmarks/compare_metamorph.py.
 add_executable(bench_metamorph bench_metamorph.cpp)
 target_link_libraries(bench_metamorph PRIVATE odm::odm odm_warnings)
+# A Decision Transformer train step (issue 17, item 6); the tests' hopper-sized body.
+add_executable(bench_dt bench_dt.cpp)
+target_link_libraries(bench_dt PRIVATE odm::odm odm_warnings benchmark::benchmark)
+target_include_directories(bench_dt PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 
 # The vector environment on a thread pool (issue 4, item 7).
 find_package(Threads REQUIRED)

@@ -553,6 +553,11 @@ if(TARGET odm_hdf5)
     set_tests_properties(dist.odm_pretrain_two_ranks PROPERTIES
       PASS_REGULAR_EXPRESSION "dist pretrain: ok" TIMEOUT 300 PROCESSORS 2)
   endif()
+  # odm train --algo dt end to end: Ctrl-C and --resume byte-identical, NaN, eval, bad input.
+  add_test(NAME trainer.dt_end_to_end
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/dt_end_to_end.sh $<TARGET_FILE:odm_trainer>
+            $<TARGET_FILE:pretrain_fixture_datasets>)
+  set_tests_properties(trainer.dt_end_to_end PROPERTIES TIMEOUT 300)
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
 target_include_directories(pretrain_loss_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -560,3 +565,13 @@ target_link_libraries(pretrain_loss_golden_dump PRIVATE odm::odm odm_warnings)
 add_test(NAME torch.pretrain_loss
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_pretrain_loss.sh $<TARGET_FILE:pretrain_loss_golden_dump>)
 set_tests_properties(torch.pretrain_loss PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# The Decision Transformer (docs/design/0070): gradient check, causal structure, bad input.
+# And DT on a small noisy-expert reacher dataset: beats Random, follows its target return (seconds).
+odm_test_group(dt_tests FILES model_dt_test rl_dt_learning_test)
+add_executable(dt_golden_dump dt_golden_dump.cpp)
+target_include_directories(dt_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(dt_golden_dump PRIVATE odm::odm odm_warnings)
+add_test(NAME torch.dt_golden
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_dt_golden.sh $<TARGET_FILE:dt_golden_dump>)
+set_tests_properties(torch.dt_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
