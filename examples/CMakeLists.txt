@@ -13,7 +13,7 @@ add_subdirectory(mujoco)
 
 # odm: the example trainer (train / eval subcommands) on the pure C++ bodies. The target is
 # odm_trainer because `odm` is the library; the program is called odm.
-add_executable(odm_trainer trainer/main.cpp trainer/pretrain_command.cpp)
+add_executable(odm_trainer trainer/main.cpp trainer/pretrain_command.cpp trainer/finetune_command.cpp)
 set_target_properties(odm_trainer PROPERTIES OUTPUT_NAME odm)
 target_link_libraries(odm_trainer PRIVATE odm::odm odm_warnings Threads::Threads)
 # odm pretrain reads dataset files through odm::hdf5 when it is built.

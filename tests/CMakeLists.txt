@@ -486,6 +486,9 @@ add_test(NAME torch.model_golden
 set_tests_properties(torch.model_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 odm_test(rl_windowed_actor_test)
 target_link_libraries(rl_windowed_actor_test PRIVATE Threads::Threads)
+# ODM finetuning as sequence PPO (issue 16): the combined loss, episode steps, no allocation.
+odm_test(rl_finetune_test)
+target_link_libraries(rl_finetune_test PRIVATE Threads::Threads)
 
 # Offline datasets (odm::data): the sampler needs only the header-only core; the files need
 # odm::hdf5. The h5py checks skip when /usr/bin/python3 cannot import h5py (python3-h5py).
@@ -537,6 +540,12 @@ if(TARGET odm_hdf5)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/pretrain_end_to_end.sh $<TARGET_FILE:odm_trainer>
             $<TARGET_FILE:pretrain_fixture_datasets>)
   set_tests_properties(trainer.pretrain_end_to_end PROPERTIES TIMEOUT 300)
+  # odm finetune (issue 16): a tiny model pretrained there beats wo pretrain and Random on the
+  # reacher at the same budget; a new body; Ctrl-C and --resume byte-identical; NaN; bad input.
+  add_test(NAME trainer.finetune_end_to_end
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/finetune_end_to_end.sh $<TARGET_FILE:odm_trainer>
+            $<TARGET_FILE:pretrain_fixture_datasets>)
+  set_tests_properties(trainer.finetune_end_to_end PROPERTIES TIMEOUT 300)
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
 target_include_directories(pretrain_loss_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -9,6 +9,7 @@
 #include "../common/bodies.hpp"
 #include "../common/cli.hpp"
 #include "../common/settings.hpp"
+#include "finetune_command.hpp"
 #include "pretrain_command.hpp"
 #include "odm/rl/evaluate.hpp"
 #include "odm/rl/gaussian_actor.hpp"
@@ -104,6 +105,8 @@ inline int evaluate(int argc, char** argv) {
     if (stochastic) throw std::invalid_argument("--stochastic: a pretrained model is evaluated deterministically");
     return evaluate_pretrained(checkpoint, body, episodes, seed, copies, json);
   }
+  if (algo == "ppo" && !checkpoint.empty() && is_finetune_checkpoint(checkpoint))  // odm finetune's
+    return evaluate_finetuned(checkpoint, body, episodes, seed, copies, stochastic, json);
   rl::EvaluationResult r;
   play(algo, checkpoint, body, copies, 2, [&](const auto&, auto&, auto& env, auto& agent) {
     r = rl::evaluate(env, agent, episodes, std::uint64_t(seed), algo != "random" && !stochastic);

@@ -35,7 +35,9 @@
 #include "collect_command.hpp"
 #include "command_line.hpp"
 #include "eval_command.hpp"
+#include "finetune_command.hpp"
 #include "job.hpp"
+#include "ppo_run_logs.hpp"
 #include "pretrain_command.hpp"
 #include "render_command.hpp"
 #include "odm/io/progress.hpp"
@@ -80,34 +82,9 @@ io::Metadata run_metadata(Ppo& ppo, const Envs& envs, const std::string& body,
   return m;
 }
 
-// One progress row: PPO's iteration and, where one ran, the evaluation.
-struct Row {
-  rl::IterationStats ppo;
-  double eval_return = std::numeric_limits<double>::quiet_NaN();
-  double eval_length = std::numeric_limits<double>::quiet_NaN();
-};
-std::vector<run::Column<Row>> row_columns() {
-  std::vector<run::Column<Row>> columns;
-  for (const auto& c : rl::ppo_columns())
-    columns.push_back({c.name, [f = c.value](const Row& r) { return f(r.ppo); }, c.kind});
-  columns.push_back({"eval/mean_reward", [](const Row& r) { return r.eval_return; }});
-  columns.push_back({"eval/mean_ep_length", [](const Row& r) { return r.eval_length; }});
-  return columns;
-}
-
-// Per-episode logs: the first column is the iteration, so a resume drops what a dead run wrote.
-struct EpisodeRow {
-  long iteration, timesteps, index;
-  double episode_return;
-  long length;
-};
-std::vector<run::Column<EpisodeRow>> episode_columns(const char* index_name) {
-  return {{"iteration", [](const EpisodeRow& r) { return double(r.iteration); }, run::integer},
-          {"total_timesteps", [](const EpisodeRow& r) { return double(r.timesteps); }, run::integer},
-          {index_name, [](const EpisodeRow& r) { return double(r.index); }, run::integer},
-          {"return", [](const EpisodeRow& r) { return r.episode_return; }},
-          {"length", [](const EpisodeRow& r) { return double(r.length); }, run::integer}};
-}
+using Row = examples::PpoRow;
+using examples::EpisodeRow;
+using examples::episode_columns;
 
 // The settings of a run, lowest first: preset, body file, --config, flags (docs/design/0050).
 struct Resolved {
@@ -264,7 +241,7 @@ int train(int argc, char** argv, examples::Job& job) {
 
     auto run = [&](auto& venv) -> int {
       rl::Ppo ppo(venv, policy, config, std::uint64_t(s.seed), comm);
-      run::ProgressLog<Row> log(dir.file("progress.csv"), row_columns());
+      run::ProgressLog<Row> log(dir.file("progress.csv"), examples::ppo_row_columns());
       run::ProgressLog<EpisodeRow> episodes(dir.file("episodes.csv"), episode_columns("copy"));
       run::ProgressLog<EpisodeRow> evaluations(dir.file("evaluations.csv"), episode_columns("episode"));
       auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
@@ -391,20 +368,9 @@ int train(int argc, char** argv, examples::Job& job) {
         });
         save(ckpt);
         if (!root) return 0;
-        // The learning curves: training return (stochastic, last 100 episodes) and evaluation.
-        const auto at = log.column("time/total_timesteps"), ret = log.column("rollout/ep_rew_mean");
-        const auto ev = log.column("eval/mean_reward");
-        std::vector<double> xs, ys, ex, ey;
-        for (std::size_t i = 0; i < at.size(); ++i) {
-          if (std::isfinite(ret[i])) xs.push_back(at[i]), ys.push_back(ret[i]);
-          if (std::isfinite(ev[i])) ex.push_back(at[i]), ey.push_back(ev[i]);
-        }
-        const std::string shown = examples::body_label(body);  // no paths in titles
-        io::SvgPlot plot("PPO on " + shown + " (seed " + std::to_string(s.seed) + ")", "environment steps",
-                         "episode return");
-        plot.add("training (stochastic, last 100 episodes)", xs, ys);
-        if (!ex.empty()) plot.add("evaluation (deterministic, " + std::to_string(s.eval_episodes) + " episodes)", ex, ey);
-        plot.save(dir.file("learning_curve.svg"));
+        examples::write_learning_curve(log, dir.file("learning_curve.svg"),
+                                       "PPO on " + examples::body_label(body) + " (seed " + std::to_string(s.seed) + ")",
+                                       s.eval_episodes);  // no paths in titles
       } catch (const std::exception& e) {  // a fault: the last good checkpoint stays as it was
         const std::string why = std::string("odm train: stopped: ") + e.what() + "\nthe last good checkpoint is " +
                                 (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
@@ -439,6 +405,7 @@ int main(int argc, char** argv) {
                 "usage: odm <command> [--flag value ...]\n"
                 "  train     train with PPO (odm train --help; under mpirun -np N, data-parallel)\n"
                 "  pretrain  pretrain an ODM model on pioneers' datasets (odm pretrain --help)\n"
+                "  finetune  train an ODM model online with PPO, pretrained or not (odm finetune --help)\n"
                 "  eval      evaluate a checkpoint or the Random baseline (odm eval --help)\n"
                 "  render    pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n"
                 "  collect   a pioneer and its D4RL levels of data (odm collect --help)\n"
@@ -451,10 +418,11 @@ int main(int argc, char** argv) {
     if (command == "train") return train(argc - 1, argv + 1, *job);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
     if (command == "pretrain") return examples::pretrain(argc - 1, argv + 1);
+    if (command == "finetune") return examples::finetune(argc - 1, argv + 1);
     if (command == "render") return examples::render(argc - 1, argv + 1);
     if (command == "collect") return examples::collect(argc - 1, argv + 1);
     if (command == "dataset") return examples::dataset_command(argc - 1, argv + 1);
-    std::fprintf(stderr, "odm: unknown command '%s' (known: train, pretrain, eval, render, collect, dataset)\n", printable(command).c_str());
+    std::fprintf(stderr, "odm: unknown command '%s' (known: train, pretrain, finetune, eval, render, collect, dataset)\n", printable(command).c_str());
     return 2;
   } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1
     if (job && job->ranks() > 1) job->comm().abort("odm " + command + ": " + e.what());

@@ -64,8 +64,19 @@ inline model::ModelConfig pretrain_model_preset(const std::string& name) {
     c.time_ffn = 256;
     return c;
   }
+  if (name == "tiny") {  // the paper's structure at toy sizes: tests and a first try in seconds
+    model::ModelConfig c = model::paper_preset();
+    c.preset = "tiny";
+    c.width = 16;
+    c.encoder_layers = 1;
+    c.encoder_ffn = 32;
+    c.time_layers = 1;
+    c.time_ffn = 32;
+    c.window = 4;
+    return c;
+  }
   if (name == "paper" || name == "code") return model::preset(name);
-  throw std::invalid_argument("model: unknown model preset '" + printable(name) + "' (known: small, paper, code)");
+  throw std::invalid_argument("model: unknown model preset '" + printable(name) + "' (known: small, tiny, paper, code)");
 }
 
 // The two presets: `paper` is the paper's table (its model, lr 1e-5, AdamW wd 0.01; the paper
@@ -150,7 +161,7 @@ inline const std::vector<PretrainKey>& pretrain_keys() {
                        [=](const PretrainSettings& s) { return std::string(s.*f ? "true" : "false"); }};
   };
   static const std::vector<PretrainKey> keys = {
-      {"model", "small, paper, code", "model sizes (docs/model.md; small: e 64, 2 x 256 encoder and time layers)",
+      {"model", "small, tiny, paper, code", "model sizes (docs/model.md; small: e 64, 2 x 256 encoder and time layers; tiny: e 16, 1 x 32, T_w 4)",
        [](PretrainSettings& s, const std::string& v) {
          s.model = pretrain_model_preset(v);  // applied before layout and prompt (resolve_pretrain_settings)
          s.model_preset = v;

@@ -28,7 +28,9 @@ struct IterationStats {
   double value_loss = 0;          // train/value_loss
   double policy_gradient_loss = 0;  // train/policy_gradient_loss (minus the clipped surrogate)
   double kl_penalty = 0;          // mean KL(old || new) when beta != 0
-  double loss = 0;                // train/loss, the last minibatch's
+  double loss = 0;                // train/loss, the last minibatch's (what was minimised)
+  double auxiliary_loss = std::numeric_limits<double>::quiet_NaN();  // the policy's own loss
+                                  // (ODM finetuning: L_pretrain), mean over minibatches; NaN: none
   double explained_variance = 0;  // train/explained_variance
   double learning_rate = 0;       // train/learning_rate
   double std = 0;                 // train/std: mean of exp(log_std)

@@ -18,6 +18,7 @@ class ObservationWindow {
     flat.setZero(batch * context, morphology.flat_obs_size());
     previous_actions.setZero(context > 1 ? batch * context : 0, morphology.flat_action_size());
     valid.setConstant(batch, context, true);
+    timesteps.setZero(batch, context);
   }
 
   // One-step windows over given rows (B x n_s): what an MLP reads, for tests and tools.
@@ -31,11 +32,12 @@ class ObservationWindow {
 
   Index batch() const { return valid.rows(); }
   Index context() const { return valid.cols(); }
-  ObservationBatch<S> view() const { return {*morphology_, flat, previous_actions, valid}; }
+  ObservationBatch<S> view() const { return {*morphology_, flat, previous_actions, valid, &timesteps}; }
 
   RowMatrix<S> flat;              // (B H) x n_s
   RowMatrix<S> previous_actions;  // (B H) x n_a, 0 rows when H = 1
   RowMatrix<bool> valid;          // B x H
+  RowMatrix<Index> timesteps;     // B x H: step of its episode where valid, else 0
 
  private:
   const env::Morphology* morphology_;

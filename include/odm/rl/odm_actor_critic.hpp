@@ -9,11 +9,20 @@
 // Morphology, and the heads gather the grid back to the flat action order with a 0/1 selection
 // matrix, so the mean and log-std are the body's n_a actions.
 //
-// The timestep a step gets is its index since the window's first valid step (0 at an episode
-// start), because the window does not carry the episode's step count (0041, "not covered yet").
+// Finetuning (docs/design/0066): with_pretraining_loss(weights) makes the training network carry
+// the pretraining loss (pretrain/pretrain_loss.hpp) on the same windows as its auxiliary loss, so
+// PPO minimises eta_1 L_PPO + eta_2 L_pretrain. The network is then built with heads on every
+// step (the state prediction needs them) and the PPO heads read its last step: the same numbers
+// as the last-step network. Targets: window step h's action is step h + 1's previous action, the
+// current step's is the executed action PPO hands over; states are the window's own.
+//
+// The timestep a step gets is its step within the episode where the windows carry it (rollouts
+// and WindowedActor do: docs/design/0066), as the pretraining sampler gives it; else its index
+// since the window's first valid step.
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -21,6 +30,7 @@
 #include "odm/ad/ops/matmul.hpp"
 #include "odm/model/acting_network.hpp"
 #include "odm/model/odm_model.hpp"
+#include "odm/pretrain/pretrain_loss.hpp"
 #include "odm/rl/policy.hpp"
 
 namespace odm::rl {
@@ -36,6 +46,10 @@ class OdmActorCritic {
     RowMatrix<S> observations, exteroception, previous_actions;
     RowMatrix<bool> valid;
     RowMatrix<Index> timesteps;
+    // With the pretraining loss only (else invalid / empty).
+    std::optional<pretrain::PretrainLoss<S>> pretraining;
+    ad::Var<S> auxiliary;          // pretraining->total
+    RowMatrix<S> action_targets;   // (B T) x K m
   };
 
   // The model must outlive the policy; `family` names the body's modules (bodies.<family>.*).
@@ -45,6 +59,13 @@ class OdmActorCritic {
     model_->body(family_);  // a family the model has no modules for is an error here, by name
   }
 
+  // The training network carries the pretraining loss from now on (call before building).
+  void with_pretraining_loss(pretrain::LossWeights weights) {
+    weights.validate();
+    pretraining_ = weights;
+  }
+  const std::optional<pretrain::LossWeights>& pretraining_loss() const { return pretraining_; }
+
   Index context_length() const { return model_->window(); }
   const env::Morphology& morphology() const { return morphology_; }
   const std::string& family() const { return family_; }
@@ -53,13 +74,24 @@ class OdmActorCritic {
   Network build(ad::Graph<S>& g, Index rows) const {
     Network n;
     const Index T = context_length(), K = morphology_.joints;
-    n.model = model_->build(g, family_, morphology_, rows, T, model::HeadRows::last_step);
+    n.model = model_->build(g, family_, morphology_, rows, T,
+                            pretraining_ ? model::HeadRows::all_steps : model::HeadRows::last_step);
     auto select = g.input(K * morphology_.act_per_joint, morphology_.flat_action_size(),
                           ad::GradMode::none, "flat_action_selection");
     select.value() = selection();
-    n.heads.mean = g.let(ad::matmul(n.model.action_mean, select), "action_mean");
+    ad::Var<S> mean_grid = n.model.action_mean, value = n.model.value;
+    if (pretraining_) {  // the PPO heads: each window's last step
+      ad::Indices last = g.indices(rows);
+      for (Index b = 0; b < rows; ++b) last.mutable_data()[b] = b * T + T - 1;
+      mean_grid = g.let(ad::gather_rows(n.model.action_mean, last));
+      value = g.let(ad::gather_rows(n.model.value, last));
+      n.pretraining.emplace(g, n.model, model_->config().layout, *pretraining_);
+      n.auxiliary = n.pretraining->total;
+      n.action_targets.setZero(rows * T, K * morphology_.act_per_joint);
+    }
+    n.heads.mean = g.let(ad::matmul(mean_grid, select), "action_mean");
     n.heads.log_std = g.let(ad::matmul(n.model.log_std, select), "log_std");
-    n.heads.value = n.model.value;
+    n.heads.value = value;
     n.observations.setZero(rows * T * K, morphology_.obs_per_joint);
     n.exteroception.setZero(rows * T, morphology_.extero);
     n.previous_actions.setZero(rows * T * K, morphology_.act_per_joint);
@@ -73,6 +105,33 @@ class OdmActorCritic {
              n.timesteps);
     model_->set_inputs(n.model, {n.observations, n.exteroception, n.previous_actions, n.valid,
                                  n.timesteps});
+  }
+
+  // The pretraining loss's targets for the windows set_observations just staged (HasAuxiliaryLoss):
+  // executed is B x n_a, each window's current action as the environment executed it.
+  void set_auxiliary_targets(Network& n, const ObservationBatch<S>& batch,
+                             const RowMatrix<S>& executed) const {
+    if (!n.pretraining) throw UsageError("odm::rl::OdmActorCritic: the network has no pretraining loss");
+    const Index B = n.model.batch, T = n.model.window, K = morphology_.joints, m = morphology_.act_per_joint;
+    if (executed.rows() != B || executed.cols() != morphology_.flat_action_size() || batch.rows() != B)
+      throw ShapeError("odm::rl::OdmActorCritic::set_auxiliary_targets: executed actions are " +
+                       shape_string(executed.rows(), executed.cols()) + ", body '" + morphology_.name +
+                       "' needs " + shape_string(B, morphology_.flat_action_size()));
+    // Row b T + h: a_h. For h < T - 1 that is step h + 1's previous action (zero where step h is
+    // not real, which the loss does not keep); the last row is the executed action.
+    auto& targets = n.action_targets;
+    for (Index b = 0; b < B; ++b) {
+      for (Index h = 0; h + 1 < T; ++h)
+        for (Index k = 0; k < K; ++k)
+          for (Index s = 0; s < m; ++s)
+            targets(b * T + h, k * m + s) = n.previous_actions((b * T + h + 1) * K + k, s);
+      for (Index i = 0; i < morphology_.flat_action_size(); ++i) {
+        const auto [j, s] = morphology_.flat_action[std::size_t(i)];
+        targets(b * T + T - 1, j * m + s) = executed(b, i);
+      }
+    }
+    const Eigen::Map<const RowMatrix<S>> states(n.observations.data(), B * T, K * morphology_.obs_per_joint);
+    n.pretraining->set_targets(n.model, {targets, states, n.exteroception, n.valid});
   }
 
   // Acting (rl::GaussianActor uses it): the model's forward-only ActingNetwork, which re-encodes
@@ -162,11 +221,16 @@ class OdmActorCritic {
           previous_actions(r * K + j, s) = batch.previous_actions(r, i);
         }
     }
+    const RowMatrix<Index>* steps = batch.timesteps;
+    if (steps && (steps->rows() != B || steps->cols() != T))
+      throw ShapeError("odm::rl::OdmActorCritic: timesteps are " + shape_string(steps->rows(), steps->cols()) +
+                       ", the windows " + shape_string(B, T));
     for (Index b = 0; b < B; ++b) {
       Index since_start = 0;
       for (Index h = 0; h < T; ++h) {
         valid(b, h) = batch.valid(b, h);
-        timesteps(b, h) = batch.valid(b, h) ? since_start++ : 0;
+        timesteps(b, h) = !batch.valid(b, h) ? 0 : steps ? (*steps)(b, h) : since_start;
+        since_start += batch.valid(b, h) ? 1 : 0;
       }
     }
   }
@@ -185,9 +249,11 @@ class OdmActorCritic {
   model::OdmModel<S, Heads>* model_;
   std::string family_;
   env::Morphology morphology_;
+  std::optional<pretrain::LossWeights> pretraining_;
 };
 
 static_assert(ActorCritic<OdmActorCritic<float>>);
 static_assert(HasActingNetwork<OdmActorCritic<float>>);
+static_assert(HasAuxiliaryLoss<OdmActorCritic<float>>);
 
 }  // namespace odm::rl

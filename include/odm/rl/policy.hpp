@@ -43,12 +43,18 @@ namespace odm::rl {
 //                                   window holds no action;
 //   valid             B x H         false for steps before the episode start (their rows are
 //                                   zero); the current step is always valid.
+//   timesteps         B x H         optional: each valid step's index within its episode (0 at
+//                                   the episode's first step), what ODM's timestep embedding
+//                                   reads and what the pretraining sampler gives it; null where
+//                                   the source does not count steps (a policy then counts from
+//                                   the window's first valid step).
 template <class S>
 struct ObservationBatch {
   const env::Morphology& morphology;
   Eigen::Ref<const RowMatrix<S>> flat;
   Eigen::Ref<const RowMatrix<S>> previous_actions;
   Eigen::Ref<const RowMatrix<bool>> valid;
+  const RowMatrix<Index>* timesteps = nullptr;
   Index rows() const { return valid.rows(); }     // B
   Index context() const { return valid.cols(); }  // H
 };
@@ -73,6 +79,24 @@ concept ActorCritic =
       { network.heads } -> std::convertible_to<PolicyHeads<typename P::Scalar>>;
       { policy.parameters() } -> std::same_as<std::vector<nn::NamedParam<typename P::Scalar>>>;
       { const_policy.morphology() } -> std::same_as<const env::Morphology&>;
+    };
+
+// Optional: a policy whose training network carries a loss of its own beside PPO's (ODM's
+// finetuning adds the pretraining loss on the same windows, docs/design/0066). PPO minimises
+// eta_1 L_PPO + eta_2 auxiliary (PpoLossOptions::ppo_weight, auxiliary_weight). Before each forward,
+// after set_observations, the trainer hands it the minibatch's executed actions (B x n_a, clipped
+// to the bounds: what each window's current step did), the targets a window itself does not hold.
+//
+//   network.auxiliary                               // 1 x 1, or invalid when not built
+//   void set_auxiliary_targets(Network&, const ObservationBatch<S>&, executed actions);
+template <class P>
+concept HasAuxiliaryLoss =
+    ActorCritic<P> &&
+    requires(P& policy, typename P::Network& network,
+             const ObservationBatch<typename P::Scalar>& observations,
+             const RowMatrix<typename P::Scalar>& executed) {
+      { network.auxiliary } -> std::convertible_to<ad::Var<typename P::Scalar>>;
+      policy.set_auxiliary_targets(network, observations, executed);
     };
 
 // Optional: a policy that acts through a network of its own instead of its training network

@@ -9,7 +9,8 @@
 //   2. values of the observation after the last step and of every truncated episode's final
 //      observation (batched, after the rollout, each in its window), then GAE;
 //   3. epochs x minibatches: gather a random minibatch of windows (PpoMinibatch), normalise its
-//      advantages, forward the PPO loss, backward, clip the gradient norm, AdamW step, with the
+//      advantages, forward the PPO loss (with a policy's own loss, eta_1 L_PPO + eta_2 L_aux:
+//      ODM finetuning), backward, clip the gradient norm, AdamW step, with the
 //      learning rate annealed if asked; stop the epochs early when approx_kl exceeds
 //      1.5 target_kl (SB3's rule).
 // Data parallel (docs/design/0064): given a dist::Communicator of R ranks, each rank steps its own
@@ -227,8 +228,8 @@ class Ppo {
     n_updates_ = n_updates;
   }
 
-  // total, surrogate, value loss, entropy, KL penalty, approx-KL, clip fraction
-  static constexpr int kLossValues = 7;
+  // objective, surrogate, value loss, entropy, KL penalty, approx-KL, clip fraction, auxiliary
+  static constexpr int kLossValues = 8;
 
   static PpoConfig validated(PpoConfig c) {
     c.validate();
@@ -376,7 +377,7 @@ class Ppo {
     const double lr = current_lr();
     optimizer_.set_lr(lr);
     const Index N = env_.size(), T = buffer_.steps();
-    double pg = 0, vl = 0, ent = 0, kl = 0, akl = 0, cf = 0;
+    double pg = 0, vl = 0, ent = 0, kl = 0, akl = 0, cf = 0, aux = 0;
     long minibatches = 0;
     int epochs_run = 0;
     bool stop = false;
@@ -400,16 +401,17 @@ class Ppo {
         if (config_.normalize_advantage) L.normalize_advantages(comm_, share * config_.shards);
         L.graph.forward();
         const PpoLoss<S>& loss = L.loss;
-        double m[kLossValues] = {double(loss.total.value()(0, 0)), double(loss.surrogate.value()(0, 0)),
+        double m[kLossValues] = {double(L.objective.value()(0, 0)), double(loss.surrogate.value()(0, 0)),
                                  double(loss.value_loss.value()(0, 0)), double(loss.entropy.value()(0, 0)),
                                  loss.kl.valid() ? double(loss.kl.value()(0, 0)) : 0.0, loss.approx_kl(),
-                                 loss.clip_fraction(config_.loss.clip)};
+                                 loss.clip_fraction(config_.loss.clip),
+                                 L.auxiliary.valid() ? double(L.auxiliary.value()(0, 0)) : 0.0};
         const bool parallel = comm_.size() > 1;
         if (parallel) {
           // The global minibatch's means: each rank's share is equal, so the mean of the ranks'.
           // They travel with the gradient in its one collective, so the backward comes first;
           // a minibatch the KL stop then refuses is computed and not applied (SB3 applies none).
-          L.graph.backward(loss.total);
+          L.graph.backward(L.objective);
           const std::span<S> extra = gradients_.extra();
           for (int k = 0; k < kLossValues; ++k) extra[std::size_t(k)] = S(m[k]);
           gradients_.average();
@@ -420,14 +422,16 @@ class Ppo {
           std::ostringstream os;
           os << where() << ", epoch " << epoch + 1 << ", minibatch " << mb + 1
              << ": the loss is " << total << " (surrogate " << m[1] << ", value loss " << m[2]
-             << ", entropy " << m[3] << ")";
+             << ", entropy " << m[3];
+          if (L.auxiliary.valid()) os << ", auxiliary loss " << m[7];
+          os << ")";
           throw ValueError(os.str());
         }
         if (config_.target_kl > 0 && approx_kl > 1.5 * config_.target_kl) {
           stop = true;  // SB3: this minibatch is not applied
           break;
         }
-        if (!parallel) L.graph.backward(loss.total);
+        if (!parallel) L.graph.backward(L.objective);
         for (const auto& p : params_)
           if (!p.frozen() &&
               !Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>>(p.slot->grad, p.size())
@@ -444,6 +448,7 @@ class Ppo {
         kl += m[4];
         akl += approx_kl;
         cf += m[6];
+        aux += m[7];
         stats_.loss = total;
       }
     }
@@ -456,6 +461,7 @@ class Ppo {
     stats_.kl_penalty = kl / n;
     stats_.approx_kl = akl / n;
     stats_.clip_fraction = cf / n;
+    stats_.auxiliary_loss = full_->auxiliary.valid() ? aux / n : std::numeric_limits<double>::quiet_NaN();
     stats_.learning_rate = lr;
     stats_.clip_range = config_.loss.clip;
     stats_.n_updates = n_updates_;

@@ -34,6 +34,11 @@ struct PpoLossOptions {
   double actor_coef = -1.0;   // eta_A (negative: the surrogate is maximised)
   double critic_coef = 0.5;   // eta_C
   double entropy_coef = 0.0;  // bonus for entropy
+  // What the update minimises: ppo_weight * total + auxiliary_weight * the policy's own loss
+  // (HasAuxiliaryLoss: ODM finetuning's L_ft = eta_1 L_PPO + eta_2 L_pretrain, docs/design/0066).
+  // 1 and 0 (the default) minimise total itself, the same node as before.
+  double ppo_weight = 1.0;        // eta_1
+  double auxiliary_weight = 0.0;  // eta_2
 
   void validate() const {
     auto bad = [](const std::string& what) {
@@ -43,6 +48,10 @@ struct PpoLossOptions {
     if (!(clip_value >= 0)) bad("clip_value must be >= 0 (0: off), got " + std::to_string(clip_value));
     for (double c : {kl_coef, actor_coef, critic_coef, entropy_coef})
       if (!std::isfinite(c)) bad("coefficients must be finite");
+    if (!(ppo_weight >= 0 && std::isfinite(ppo_weight)))
+      bad("ppo_weight (eta_1) must be finite and >= 0, got " + std::to_string(ppo_weight));
+    if (!(auxiliary_weight >= 0 && std::isfinite(auxiliary_weight)))
+      bad("auxiliary_weight (eta_2) must be finite and >= 0, got " + std::to_string(auxiliary_weight));
   }
 };
 

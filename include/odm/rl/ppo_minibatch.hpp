@@ -1,7 +1,9 @@
 // PpoMinibatch: one minibatch size's graph for the PPO update: the policy's network for B
 // windows, the PPO loss on its heads, and the windows themselves. gather() copies the rollout
 // samples a shuffled order names into the loss inputs and, through RolloutBuffer::fill_window,
-// their windows, so the update reads every sample as the rollout acted on it.
+// their windows, so the update reads every sample as the rollout acted on it. `objective` is what
+// the update minimises: the PPO loss, or eta_1 L_PPO + eta_2 L_aux for a policy with a loss of
+// its own (HasAuxiliaryLoss), whose targets gather() sets from the same windows.
 #pragma once
 
 #include <cmath>
@@ -25,7 +27,26 @@ struct PpoMinibatch {
                const PpoLossOptions& options)
       : net(policy.build(graph, rows)),
         loss(build_ppo_loss<S>(graph, net.heads, options)),
-        windows(morphology, rows, context_length(policy)) {}
+        windows(morphology, rows, context_length(policy)) {
+    objective = loss.total;
+    bool has_auxiliary = false;
+    if constexpr (HasAuxiliaryLoss<P>) has_auxiliary = net.auxiliary.valid();
+    if (options.auxiliary_weight > 0 && !has_auxiliary)
+      throw ValueError("odm::rl::PpoMinibatch: auxiliary_weight (eta_2) is " +
+                       std::to_string(options.auxiliary_weight) + ", but the policy for body '" +
+                       morphology.name + "' builds no auxiliary loss");
+    if constexpr (HasAuxiliaryLoss<P>) {
+      if (has_auxiliary) {
+        auxiliary = net.auxiliary;
+        executed.setZero(rows, morphology.flat_action_size());
+        if (options.auxiliary_weight > 0)
+          objective = graph.let(loss.total * S(options.ppo_weight) + net.auxiliary * S(options.auxiliary_weight),
+                                "finetune_loss");
+      }
+    }
+    if (objective.slot() != loss.total.slot() || options.ppo_weight == 1.0) return;
+    objective = graph.let(loss.total * S(options.ppo_weight), "scaled_ppo_loss");
+  }
 
   Index rows() const { return windows.batch(); }
 
@@ -52,6 +73,7 @@ struct PpoMinibatch {
       adv(r, 0) = S(buffer.advantages.data()[k]);
       ret(r, 0) = S(buffer.returns.data()[k]);
       old_v(r, 0) = S(buffer.values.data()[k]);
+      if (auxiliary.valid()) executed.row(r) = buffer.executed_action(k);
     }
     if (normalize_advantage && B > 1) {
       const double mean = adv.template cast<double>().mean();
@@ -62,6 +84,8 @@ struct PpoMinibatch {
                 .matrix();
     }
     policy.set_observations(net, windows.view());
+    if constexpr (HasAuxiliaryLoss<P>)
+      if (auxiliary.valid()) policy.set_auxiliary_targets(net, windows.view(), executed);
   }
 
   // Normalises the advantages over the global minibatch of global_rows samples, these rows and
@@ -101,6 +125,9 @@ struct PpoMinibatch {
   typename P::Network net;
   PpoLoss<S> loss;
   ObservationWindow<S> windows;
+  ad::Var<S> objective;   // 1 x 1: what backward starts from
+  ad::Var<S> auxiliary;   // the policy's own loss (1 x 1), invalid when it has none
+  RowMatrix<S> executed;  // B x n_a: each window's executed action, for the auxiliary targets
 
  private:
   std::vector<double> moments_;  // normalize_advantages' collective (several ranks)

@@ -12,6 +12,10 @@
 // minibatches and the bootstrap values all read windows through fill_window, so a minibatch
 // sample sees exactly the window the rollout acted on. With H = 1 there is no history: nothing
 // is carried, nothing is snapshotted, and a window is the sample's observation row.
+// Each sample also knows its step within its episode (0 at the episode's first step, counted
+// across rollouts), which windows hand on as their timesteps (ODM's timestep embedding reads the
+// episode step, as in pretraining), and the executed action of every step is kept (ODM's
+// finetuning imitates it, docs/design/0066).
 //
 // A truncated episode is bootstrapped with V(final observation). Those observations are kept
 // here and valued after the rollout, in batches, with the same (not yet updated) parameters:
@@ -45,9 +49,11 @@ class RolloutBuffer {
     refuse_if_too_large(steps, copies, observation_size, action_size, context);
     const Index n = steps * copies;
     window_observations_.setZero((history_ + steps) * copies, observation_size);
-    window_actions_.setZero(history_ > 0 ? (history_ + steps) * copies : 0, action_size);
+    window_actions_.setZero((history_ + steps) * copies, action_size);
     ages_.assign(std::size_t(n), 0);
     carried_ages_.assign(std::size_t(copies), 0);
+    episode_steps_.assign(std::size_t(n), 0);
+    carried_steps_.assign(std::size_t(copies), 0);
     actions.setZero(n, action_size);
     means.setZero(n, action_size);
     log_stds.setZero(n, action_size);
@@ -66,8 +72,8 @@ class RolloutBuffer {
                              Index context = 1) {
     const double n = double(steps) * double(copies), w = n + double(context - 1) * double(copies);
     const double obs = double(observation_size), act = double(action_size);
-    return double(sizeof(S)) * (w * obs + (context > 1 ? w * act : 0) + 3 * n * act + n * obs) +
-           n * (6 * sizeof(double) + sizeof(StepEnd) + 2 * sizeof(Index));
+    return double(sizeof(S)) * (w * obs + w * act + 3 * n * act + n * obs) +
+           n * (6 * sizeof(double) + sizeof(StepEnd) + 3 * sizeof(Index));
   }
   static void refuse_if_too_large(Index steps, Index copies, Index observation_size,
                                   Index action_size, Index context) {
@@ -99,6 +105,10 @@ class RolloutBuffer {
   auto log_stds_at(Index t) { return log_stds.middleRows(t * copies_, copies_); }
   // Earlier steps of sample (t, i)'s episode in its window (0 .. H - 1).
   Index age(Index t, Index i) const { return ages_[std::size_t(row(t, i))]; }
+  // Sample (t, i)'s step within its episode (0 at its first step).
+  Index episode_step(Index t, Index i) const { return episode_steps_[std::size_t(row(t, i))]; }
+  // The action the environment executed at sample row k (clipped to the bounds).
+  auto executed_action(Index k) const { return window_actions_.row(history_ * copies_ + k); }
 
   // Starts a new rollout: forgets the truncations of the last one and carries its last H - 1
   // steps in front of the new one.
@@ -111,6 +121,7 @@ class RolloutBuffer {
   // Every copy starts a new episode at step 0 of the next rollout (the environment was reset).
   void restart_episodes() {
     std::fill(carried_ages_.begin(), carried_ages_.end(), Index(0));
+    std::fill(carried_steps_.begin(), carried_steps_.end(), Index(0));
     filled_ = false;
   }
 
@@ -118,25 +129,29 @@ class RolloutBuffer {
   template <class D>
   void store_observations(Index t, const Eigen::MatrixBase<D>& observations) {
     window_observations_.middleRows(ext(t), copies_) = observations.template cast<S>();
-    for (Index i = 0; i < copies_; ++i) ages_[std::size_t(row(t, i))] = next_age(t - 1, i);
+    for (Index i = 0; i < copies_; ++i) {
+      ages_[std::size_t(row(t, i))] = next_age(t - 1, i);
+      episode_steps_[std::size_t(row(t, i))] = next_step(t - 1, i);
+    }
   }
   // The actions the environment executed at step t (clipped): later windows' previous actions.
   template <class D>
   void store_executed_actions(Index t, const Eigen::MatrixBase<D>& executed) {
-    if (history_ > 0) window_actions_.middleRows(ext(t), copies_) = executed.template cast<S>();
+    window_actions_.middleRows(ext(t), copies_) = executed.template cast<S>();
   }
 
   // Sample b of `out` becomes copy i's window whose current step is step t (0 <= t <= T; t = T
   // is the step after the rollout), with observation `current` and `age` earlier steps of its
-  // episode. Steps before t come from the buffer.
+  // episode, the current one being step `step` of its episode. Steps before t come from the buffer.
   template <class D>
-  void fill_window(Index t, Index i, Index age, const Eigen::MatrixBase<D>& current,
+  void fill_window(Index t, Index i, Index age, Index step, const Eigen::MatrixBase<D>& current,
                    ObservationWindow<S>& out, Index b) const {
     const Index H = history_ + 1;
     for (Index h = 0; h < H; ++h) {
       const Index back = H - 1 - h;  // steps before the current one
       const bool valid = back <= age;
       out.valid(b, h) = valid;
+      out.timesteps(b, h) = valid ? step - back : 0;
       auto obs = out.flat.row(b * H + h);
       if (back == 0)
         obs = current.template cast<S>();
@@ -154,7 +169,7 @@ class RolloutBuffer {
   }
   // The window sample (t, i) was acted on.
   void fill_window(Index t, Index i, ObservationWindow<S>& out, Index b) const {
-    fill_window(t, i, age(t, i), window_observations_.row(ext(t) + i), out, b);
+    fill_window(t, i, age(t, i), episode_step(t, i), window_observations_.row(ext(t) + i), out, b);
   }
   // The N windows of step t, one per copy.
   void fill_step_windows(Index t, ObservationWindow<S>& out) const {
@@ -164,12 +179,13 @@ class RolloutBuffer {
   template <class D>
   void fill_next_window(Index i, const Eigen::MatrixBase<D>& observation,
                         ObservationWindow<S>& out, Index b) const {
-    fill_window(steps_, i, next_age(steps_ - 1, i), observation, out, b);
+    fill_window(steps_, i, next_age(steps_ - 1, i), next_step(steps_ - 1, i), observation, out, b);
   }
   // The window that ends in the k-th kept truncation's final observation.
   void fill_truncated_window(Index k, ObservationWindow<S>& out, Index b) const {
     const Index r = truncated_row(k), t = r / copies_, i = r % copies_;
-    fill_window(t + 1, i, std::min(age(t, i) + 1, history_), truncated_observations_.row(k), out, b);
+    fill_window(t + 1, i, std::min(age(t, i) + 1, history_), episode_step(t, i) + 1,
+                truncated_observations_.row(k), out, b);
   }
 
   // Copy i's episode ended by termination at step t (no bootstrap).
@@ -209,6 +225,9 @@ class RolloutBuffer {
     for (Index i = 0; i < copies_; ++i)
       w.u64("rollout.age", std::uint64_t(filled_ ? next_age(steps_ - 1, i)
                                                   : carried_ages_[std::size_t(i)]));
+    for (Index i = 0; i < copies_; ++i)
+      w.u64("rollout.episode_step", std::uint64_t(filled_ ? next_step(steps_ - 1, i)
+                                                           : carried_steps_[std::size_t(i)]));
     const auto obs = window_observations_.middleRows(from * copies_, history_ * copies_);
     const auto act = window_actions_.middleRows(from * copies_, history_ * copies_);
     const std::vector<double> o(obs.data(), obs.data() + obs.size());  // float -> double: exact
@@ -224,6 +243,8 @@ class RolloutBuffer {
                        ", this policy's context is " + std::to_string(history_ + 1));
     for (Index i = 0; i < copies_; ++i)
       carried_ages_[std::size_t(i)] = Index(r.count("rollout.age", std::int64_t(history_)));
+    for (Index i = 0; i < copies_; ++i)
+      carried_steps_[std::size_t(i)] = Index(r.count("rollout.episode_step", std::int64_t(1) << 40));
     auto obs = window_observations_.topRows(history_ * copies_);
     auto act = window_actions_.topRows(history_ * copies_);
     std::vector<double> o(std::size_t(obs.size())), a(std::size_t(act.size()));
@@ -252,9 +273,16 @@ class RolloutBuffer {
     if (ends[std::size_t(row(t, i))] != StepEnd::none) return 0;
     return std::min(age(t, i) + 1, history_);
   }
+  // The episode step of copy i's step t + 1 (t = -1: the rollout's first step).
+  Index next_step(Index t, Index i) const {
+    if (t < 0) return carried_steps_[std::size_t(i)];
+    if (ends[std::size_t(row(t, i))] != StepEnd::none) return 0;
+    return episode_step(t, i) + 1;
+  }
   // The last H - 1 steps move in front of the rollout (overlapping when T < H - 1: the copy
   // runs forwards from a later source, which is safe), and the ages roll on.
   void carry_history() {
+    for (Index i = 0; i < copies_; ++i) carried_steps_[std::size_t(i)] = next_step(steps_ - 1, i);
     if (history_ == 0) return;
     for (Index i = 0; i < copies_; ++i) carried_ages_[std::size_t(i)] = next_age(steps_ - 1, i);
     const Index from = steps_ * copies_, rows = history_ * copies_;
@@ -265,9 +293,11 @@ class RolloutBuffer {
   Index steps_, copies_;
   Index history_;  // H - 1
   RowMatrix<S> window_observations_;  // (H - 1 + T) * N rows: the carried steps, then the rollout's
-  RowMatrix<S> window_actions_;       // the same rows, executed actions; 0 rows when H = 1
+  RowMatrix<S> window_actions_;       // the same rows, executed actions
   std::vector<Index> ages_;           // T * N
   std::vector<Index> carried_ages_;   // N: the age of each copy's first step in this rollout
+  std::vector<Index> episode_steps_;  // T * N: each sample's step within its episode
+  std::vector<Index> carried_steps_;  // N: the episode step of each copy's first step here
   bool filled_ = false;               // a rollout was stored since the history was last set
   RowMatrix<S> truncated_observations_;
   std::vector<Index> truncated_rows_;

@@ -6,6 +6,7 @@
 // A copy's window restarts when its episode ends: the caller says so with episode_ended(i)
 // (rl::evaluate does, for any agent that has it) and reset_context() after a reset of all copies.
 // Previous actions are recorded clipped to the body's bounds, as the environment executed them.
+// Each window step carries its step within the episode (the window's timesteps), as rollouts do.
 // Nothing allocates after construction.
 #pragma once
 
@@ -29,6 +30,7 @@ class WindowedActor {
         actor_(policy, copies),
         window_(morphology_, copies, actor_.context()),
         age_(std::size_t(copies), 0),
+        step_(std::size_t(copies), 0),
         last_action_(copies, morphology_.flat_action_size()),
         actions_(copies, morphology_.flat_action_size()),
         log_probs_(std::size_t(copies)) {
@@ -67,6 +69,8 @@ class WindowedActor {
       Index& age = age_[std::size_t(i)];
       const bool continues = age >= 0;
       age = continues ? std::min(age + 1, H - 1) : 0;
+      Index& step = step_[std::size_t(i)];
+      step = continues ? step + 1 : 0;
       const Index base = i * H;
       for (Index h = 0; h + 1 < H; ++h) {  // shift the window one step towards the past
         window_.flat.row(base + h) = window_.flat.row(base + h + 1);
@@ -82,6 +86,7 @@ class WindowedActor {
       for (Index h = 0; h < H; ++h) {
         const bool valid = H - 1 - h <= age;
         window_.valid(i, h) = valid;
+        window_.timesteps(i, h) = valid ? step - (H - 1 - h) : 0;
         if (!valid) {
           window_.flat.row(base + h).setZero();
           if (H > 1) window_.previous_actions.row(base + h).setZero();
@@ -106,6 +111,7 @@ class WindowedActor {
   GaussianActor<P> actor_;
   ObservationWindow<S> window_;
   std::vector<Index> age_;  // earlier steps of the copy's episode in its window; -1: none yet
+  std::vector<Index> step_;  // the copy's current step within its episode
   RowMatrix<S> last_action_, actions_;
   std::vector<double> log_probs_;
 };
