@@ -486,9 +486,6 @@ add_test(NAME torch.model_golden
 set_tests_properties(torch.model_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 odm_test(rl_windowed_actor_test)
 target_link_libraries(rl_windowed_actor_test PRIVATE Threads::Threads)
-# ODM finetuning as sequence PPO (issue 16): the combined loss, episode steps, no allocation.
-odm_test(rl_finetune_test)
-target_link_libraries(rl_finetune_test PRIVATE Threads::Threads)
 
 # Offline datasets (odm::data): the sampler needs only the header-only core; the files need
 # odm::hdf5. The h5py checks skip when /usr/bin/python3 cannot import h5py (python3-h5py).

@@ -2,6 +2,13 @@
 // are the model's grid at the body's flat action cells, PPO trains it on the reacher with no
 // special case, a steady-state iteration (acting for N copies with one forward a step, and the
 // minibatch updates) allocates nothing, and a resumed run continues bit for bit.
+// Finetuning (docs/design/0066; in this file because it instantiates the same PPO and model, which
+// is most of a test's compile time): the minimised loss is eta_1 L_PPO + eta_2 L_pretrain on the
+// same minibatch windows, checked against the two losses computed apart (the PPO loss by the plain
+// last-step policy network, the pretraining loss by an all-steps network whose inputs and targets
+// are built here from the rollout buffer, not by the policy); windows carry each step's index
+// within its episode across rollouts, in rollouts and in WindowedActor; a steady-state finetuning
+// iteration allocates nothing; bad settings are named.
 #include "support/allocation_counter.hpp"  // first: replaces the allocators
 
 #include <gtest/gtest.h>
@@ -15,6 +22,7 @@
 #include "odm/rl/odm_actor_critic.hpp"
 #include "odm/rl/observation_window.hpp"
 #include "odm/rl/ppo.hpp"
+#include "odm/rl/windowed_actor.hpp"
 #include "support/model_fixture.hpp"
 #include "support/test_support.hpp"
 
@@ -174,6 +182,173 @@ TEST(OdmPolicy, AResumedRunContinuesBitForBit) { resumed_run_continues_bit_for_b
 // and the resumed run's acting network rebuilds its cached tokens from the saved windows.
 TEST(OdmPolicy, AResumedRunContinuesBitForBitWithoutEpisodeEnds) {
   resumed_run_continues_bit_for_bit(1000);
+}
+
+TEST(Finetune, ObjectiveIsEta1PpoPlusEta2PretrainingOnTheSameWindows) {
+  const Index copies = 4, limit = 7;  // episodes of 7 steps: windows start inside the rollout
+  auto venv = reachers(copies, limit);
+  const env::Morphology& m = venv->morphology();
+  model::OdmModel<float> model(small_model(), {model::family_of(m, m.name)});
+  std::mt19937_64 init(3);
+  model.reset(init);
+  const pretrain::LossWeights weights{0.8, 0.3};
+  Policy policy(model, m.name, m);
+  policy.with_pretraining_loss(weights);
+  PpoConfig config = small_ppo();
+  config.loss.ppo_weight = 0.7, config.loss.auxiliary_weight = 0.4;
+  Ppo ppo(*venv, policy, config, 5);
+  const IterationStats& st = ppo.iterate();  // the first rollout: every copy starts at step 0
+  EXPECT_TRUE(std::isfinite(st.auxiliary_loss));
+  const RolloutBuffer<float>& buffer = ppo.buffer();
+
+  const Index T = model.window(), B = 12, K = m.joints, n = m.obs_per_joint, a = m.act_per_joint;
+  std::vector<Index> rows(static_cast<std::size_t>(B));  // samples whose windows lie inside the rollout
+  for (Index b = 0; b < B; ++b) rows[std::size_t(b)] = (T - 1 + b) * copies + b % copies;
+
+  PpoMinibatch<Policy> combined(policy, m, B, config.loss);
+  combined.gather(policy, buffer, rows, true);
+  combined.graph.forward();
+
+  Policy plain(model, m.name, m);
+  PpoLossOptions plain_options = config.loss;
+  plain_options.ppo_weight = 1, plain_options.auxiliary_weight = 0;
+  PpoMinibatch<Policy> ppo_only(plain, m, B, plain_options);
+  ppo_only.gather(plain, buffer, rows, true);
+  ppo_only.graph.forward();
+
+  // The pretraining loss on an all-steps network, inputs and targets from the buffer's rows.
+  ad::Graph<float> g;
+  model::OdmNetwork<float> net = model.build(g, m.name, m, B, T, model::HeadRows::all_steps);
+  pretrain::PretrainLoss<float> reference(g, net, model.config().layout, weights);
+  RowMatrix<float> obs = RowMatrix<float>::Zero(B * T * K, n), prev = RowMatrix<float>::Zero(B * T * K, a);
+  RowMatrix<float> ext = RowMatrix<float>::Zero(B * T, m.extero), act = RowMatrix<float>::Zero(B * T, K * a);
+  RowMatrix<bool> valid = RowMatrix<bool>::Constant(B, T, false);
+  RowMatrix<Index> steps = RowMatrix<Index>::Zero(B, T);
+  const auto observations = buffer.observations();
+  for (Index b = 0; b < B; ++b) {
+    const Index k = rows[std::size_t(b)], t = k / copies, i = k % copies;
+    Index start = 0;  // the step the sample's episode began at
+    for (Index u = 0; u < t; ++u)
+      if (buffer.ends[std::size_t(u * copies + i)] != StepEnd::none) start = u + 1;
+    for (Index h = 0; h < T; ++h) {
+      const Index u = t - (T - 1 - h), r = b * T + h;
+      if (u < start) continue;
+      valid(b, h) = true;
+      steps(b, h) = u - start;
+      for (Index c = 0; c < m.flat_obs_size(); ++c) {
+        const env::FlatObsEntry& e = m.flat_obs[std::size_t(c)];
+        if (e.source == env::FlatObsEntry::Source::joint)
+          obs(r * K + e.joint, e.feature) = observations(u * copies + i, c);
+        else
+          ext(r, e.feature) = observations(u * copies + i, c);
+      }
+      for (Index c = 0; c < m.flat_action_size(); ++c) {
+        const auto [j, s] = m.flat_action[std::size_t(c)];
+        act(r, j * a + s) = buffer.executed_action(u * copies + i)(c);
+        if (u > start) prev(r * K + j, s) = buffer.executed_action((u - 1) * copies + i)(c);
+      }
+    }
+  }
+  ASSERT_FALSE(valid.all()) << "the test wants windows that reach before their episode";
+  model.set_inputs(net, {obs, ext, prev, valid, steps});
+  const Eigen::Map<const RowMatrix<float>> states(obs.data(), B * T, K * n);
+  reference.set_targets(net, {act, states, ext, valid});
+  g.forward();
+
+  const double l_ppo = double(ppo_only.loss.total.value()(0, 0));
+  const double l_pre = double(reference.total.value()(0, 0));
+  EXPECT_GT(l_pre, 0);
+  EXPECT_NEAR(double(combined.loss.total.value()(0, 0)), l_ppo, 1e-5 * (1 + std::abs(l_ppo)));
+  EXPECT_NEAR(double(combined.auxiliary.value()(0, 0)), l_pre, 1e-5 * (1 + l_pre));
+  EXPECT_NEAR(double(combined.objective.value()(0, 0)), 0.7 * l_ppo + 0.4 * l_pre,
+              1e-5 * (1 + std::abs(l_ppo) + l_pre));
+  // The imitation term: window step h's target is step h's executed action, as the buffer has it.
+  EXPECT_NEAR(double(combined.net.pretraining->imitation.value()(0, 0)),
+              double(reference.imitation.value()(0, 0)), 1e-6);
+}
+
+// The episode step of every sample, counted here from the rollouts' ends, across two rollouts
+// whose episodes (7 steps) cross the rollout boundary (24 steps).
+TEST(Finetune, WindowsCarryEachStepsIndexWithinItsEpisode) {
+  const Index copies = 3;
+  auto venv = reachers(copies, 7);
+  const env::Morphology& m = venv->morphology();
+  model::OdmModel<float> model(small_model(), {model::family_of(m, m.name)});
+  std::mt19937_64 init(3);
+  model.reset(init);
+  Policy policy(model, m.name, m);
+  Ppo ppo(*venv, policy, small_ppo(), 5);
+  std::vector<Index> count(std::size_t(copies), 0);
+  ObservationWindow<float> w(m, 1, model.window());
+  for (int it = 0; it < 2; ++it) {
+    ppo.iterate();
+    const RolloutBuffer<float>& buf = ppo.buffer();
+    for (Index t = 0; t < buf.steps(); ++t)
+      for (Index i = 0; i < copies; ++i) {
+        ASSERT_EQ(buf.episode_step(t, i), count[std::size_t(i)]) << "rollout " << it << " step " << t << " copy " << i;
+        buf.fill_window(t, i, w, 0);
+        for (Index h = 0; h < w.context(); ++h)
+          if (w.valid(0, h)) {
+            EXPECT_EQ(w.timesteps(0, h), count[std::size_t(i)] - (w.context() - 1 - h));
+          }
+        count[std::size_t(i)] = buf.ends[std::size_t(t * copies + i)] == StepEnd::none ? count[std::size_t(i)] + 1 : 0;
+      }
+  }
+}
+
+TEST(Finetune, WindowedActorCountsEpisodeSteps) {
+  auto venv = reachers(2, 50);
+  const env::Morphology& m = venv->morphology();
+  model::OdmModel<float> model(small_model(), {model::family_of(m, m.name)});
+  std::mt19937_64 init(3), rng(1);
+  model.reset(init);
+  Policy policy(model, m.name, m);
+  WindowedActor<Policy> actor(policy, 2);
+  RowMatrix<double> obs = RowMatrix<double>::Zero(2, m.flat_obs_size()), actions;
+  for (int s = 0; s < 5; ++s) actor.act(obs, rng, true, actions);
+  const Index H = actor.context();
+  for (Index h = 0; h < H; ++h) EXPECT_EQ(actor.window().timesteps(0, h), 4 - (H - 1 - h));
+  actor.episode_ended(0);
+  actor.act(obs, rng, true, actions);
+  EXPECT_EQ(actor.window().timesteps(0, H - 1), 0);
+  EXPECT_FALSE(actor.window().valid(0, H - 2));
+  EXPECT_EQ(actor.window().timesteps(1, H - 1), 5);
+}
+
+TEST(Finetune, SteadyIterationsAllocateNothing) {
+  auto venv = reachers(4, 20);
+  const env::Morphology& m = venv->morphology();
+  model::OdmModel<float> model(small_model(), {model::family_of(m, m.name)});
+  std::mt19937_64 init(3);
+  model.reset(init);
+  Policy policy(model, m.name, m);
+  policy.with_pretraining_loss({});
+  PpoConfig config = small_ppo();
+  config.loss.auxiliary_weight = 1e-5;
+  Ppo ppo(*venv, policy, config, 5);
+  ppo.iterate();
+  ppo.iterate();
+  test::AllocationWindow window;
+  ppo.iterate();
+  EXPECT_EQ(window.count(), 0) << "largest " << window.largest();
+}
+
+TEST(Finetune, AnAuxiliaryWeightWithoutTheLossIsRefusedByName) {
+  auto venv = reachers(2, 20);
+  const env::Morphology& m = venv->morphology();
+  model::OdmModel<float> model(small_model(), {model::family_of(m, m.name)});
+  Policy policy(model, m.name, m);
+  PpoConfig config = small_ppo();
+  config.loss.auxiliary_weight = 1e-5;
+  try {
+    Ppo ppo(*venv, policy, config, 5);
+    FAIL() << "no error";
+  } catch (const ValueError& e) {
+    EXPECT_NE(std::string(e.what()).find("auxiliary_weight (eta_2) is 0.000010, but the policy for body"),
+              std::string::npos) << e.what();
+  }
+  config.loss.auxiliary_weight = -1;
+  EXPECT_THROW(config.validate(), ValueError);
 }
 
 }  // namespace
