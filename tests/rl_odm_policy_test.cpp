@@ -65,6 +65,7 @@ TEST(OdmPolicy, FlatHeadsAreTheGridAtTheBodysCells) {
   w.valid(0, 0) = false;
   w.flat.row(0).setZero(), w.previous_actions.row(0).setZero(), w.previous_actions.row(1).setZero();
   w.previous_actions.row(B * T / 2).setZero();  // h = 0 of sample 1: outside the window
+  w.timesteps << 0, 0, 1, 0, 1, 2;  // each step's index within its episode (the window carries it)
   ad::Graph<double> g;
   auto net = policy.build(g, B);
   policy.set_observations(net, w.view());
