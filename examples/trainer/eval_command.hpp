@@ -15,6 +15,7 @@
 #include "../common/settings.hpp"
 #include "dt_command.hpp"
 #include "metamorph_command.hpp"
+#include "finetune_command.hpp"
 #include "pretrain_command.hpp"
 #include "odm/rl/evaluate.hpp"
 #include "odm/rl/gaussian_actor.hpp"
@@ -153,6 +154,8 @@ inline int evaluate(int argc, char** argv) {
   }
   if (!target_text.empty())
     throw std::invalid_argument("--target-return: only --algo dt is conditioned on a return");
+  if (algo == "ppo" && !checkpoint.empty() && is_finetune_checkpoint(checkpoint))  // odm finetune's
+    return evaluate_finetuned(checkpoint, body, episodes, seed, copies, stochastic, json);
   if ((algo == "ppo" || algo == "metamorph") && !checkpoint.empty() && is_metamorph_checkpoint(checkpoint))
     return evaluate_metamorph(checkpoint, body, episodes, seed, copies, stochastic, json);
   rl::EvaluationResult r;
