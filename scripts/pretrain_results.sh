@@ -93,19 +93,22 @@ for dir in "$out"/default-seed*/; do
   /usr/bin/python3 - "$dir" >> "$summary" <<'PY'
 import csv, os, re, sys
 d = sys.argv[1]
-stages, datasets = [], []
+stages = []
 for line in open(os.path.join(d, "log.txt")):
     m = re.match(r"  stage (\d+) (\S+): batches (\d+)\.\.(\d+):(.*)", line)
-    if m:
-        stages.append((int(m.group(4)) + 1, m.group(5).split()))
+    if m and (int(m.group(4)) + 1, m.group(2)) not in [(e, f) for e, f in stages]:
+        stages.append((int(m.group(4)) + 1, m.group(2)))  # a resumed run's log repeats them
 rows = list(csv.DictReader(open(os.path.join(d, "validation.csv"))))
-names = []
 cfg = open(os.path.join(d, "settings.cfg")).read().splitlines()
-names = [os.path.basename(l.split()[2]) for l in cfg if l.startswith("dataset = ")]
+# Datasets by index, named <body>-<level> or <body>/<level>: basenames alone repeat across bodies.
+paths = [l.split()[2] for l in cfg if l.startswith("dataset = ")]
+envs = [next((w[4:] for w in l.split() if w.startswith("env=")), "") for l in cfg if l.startswith("dataset = ")]
 last = max(int(r["batch"]) for r in rows)
-for end, members in stages:
-    for name in members:
-        i = names.index(name)
+for end, family in stages:
+    for i, (path, env) in enumerate(zip(paths, envs)):
+        if env.split(":")[0] != family and not env.startswith(family):
+            continue
+        name = os.path.basename(os.path.dirname(path)) + "/" + os.path.basename(path)
         after = [r for r in rows if int(r["dataset"]) == i and int(r["batch"]) == end]
         final = [r for r in rows if int(r["dataset"]) == i and int(r["batch"]) == last]
         if after and final:
