@@ -110,11 +110,6 @@ long whole_of(const std::string& key, const std::string& v, long lo, long hi) {
                                 ", " + std::to_string(hi) + "]");
   return x;
 }
-bool switch_of(const std::string& key, const std::string& v) {
-  if (v == "true" || v == "1") return true;
-  if (v == "false" || v == "0") return false;
-  throw std::invalid_argument(key + ": '" + printable(v) + "' is not true or false");
-}
 
 const std::vector<Key>& keys() {
   using S = FinetuneSettings;
@@ -176,14 +171,6 @@ const std::vector<Key>& keys() {
       real("eta_p", [](S& s) -> double& { return s.eta_p; }, 0, 1e6, "L_pretrain's state-prediction weight (the paper: 0.1)"),
   };
   return table;
-}
-
-const Key* find_key(std::string name) {
-  for (char& c : name)
-    if (c == '-') c = '_';
-  for (const auto& k : keys())
-    if (k.name == name) return &k;
-  return nullptr;
 }
 
 // Every value, as lines that read back as the same run (the preset, body and --from first).
