@@ -3,12 +3,17 @@
 // MPI launcher) started the process; otherwise the job is one process and nothing of MPI runs.
 #pragma once
 
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <optional>
 #include <stdexcept>
 #include <string>
 
+#include "odm/core/error.hpp"
 #include "odm/dist/communicator.hpp"
+#include "odm/run/run_checkpoint.hpp"
+#include "odm/run/run_directory.hpp"
 #if defined(ODM_WITH_MPI)
 #include "odm/dist/mpi_communicator.hpp"
 #endif
@@ -49,6 +54,38 @@ class Job {
 #if defined(ODM_WITH_MPI)
   std::optional<dist::MpiSession> mpi_;
 #endif
+};
+
+// A resumed checkpoint's rank count (odm.ranks; 1 when absent) must be this job's: a run's
+// shards and per-rank states are laid out for it.
+inline void refuse_other_rank_count(const run::RunMetadata& resumed, const std::string& resume, int ranks) {
+  const long saved = resumed.has("odm.ranks") ? resumed.integer("odm.ranks", 1, 1 << 20) : 1;
+  if (saved != ranks)
+    throw std::invalid_argument("--resume: " + resume + " is a run of " + std::to_string(saved) +
+                                " rank(s), this job has " + std::to_string(ranks) + "; resume it with " +
+                                (saved == 1 ? std::string("one process (no mpirun)")
+                                            : "mpirun -np " + std::to_string(saved)));
+}
+
+// The run folder as every rank names it; rank 0 alone locks and writes it (run::RunDirectory),
+// and refuses a folder that already holds a run unless resuming or overwriting.
+class RankRunFolder {
+ public:
+  RankRunFolder(const std::string& out, bool root, bool resuming, bool overwrite) : out_(out) {
+    if (!root) return;
+    dir_.emplace(out);
+    for (const auto& f : dir_->removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+    if (resuming || overwrite) return;
+    for (const char* f : {"checkpoint.safetensors", "progress.csv"})
+      if (std::filesystem::exists(file(f)))
+        throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " +
+                         file("checkpoint.safetensors") + ", replace it with --overwrite, or give another --out");
+  }
+  std::string file(const std::string& name) const { return (std::filesystem::path(out_) / name).string(); }
+
+ private:
+  std::string out_;
+  std::optional<run::RunDirectory> dir_;
 };
 
 }  // namespace odm::examples

@@ -183,12 +183,7 @@ int train(int argc, char** argv, examples::Job& job) {
     if (const std::string why = io::unreadable_reason(resume); !why.empty())
       throw std::invalid_argument("--resume: " + why);
     resumed = run::RunMetadata::read(resume);
-    const long saved_ranks = resumed->has("odm.ranks") ? resumed->integer("odm.ranks", 1, 1 << 20) : 1;
-    if (saved_ranks != ranks)
-      throw std::invalid_argument("--resume: " + resume + " is a run of " + std::to_string(saved_ranks) +
-                                  " rank(s), this job has " + std::to_string(ranks) + "; resume it with " +
-                                  (saved_ranks == 1 ? std::string("one process (no mpirun)")
-                                                    : "mpirun -np " + std::to_string(saved_ranks)));
+    examples::refuse_other_rank_count(*resumed, resume, ranks);
     if (resumed->text("odm.body") != body)
       throw std::invalid_argument("--resume: " + resume + " is a run of body '" +
                                   printable(resumed->text("odm.body")) + "', not '" + body + "'");
@@ -228,20 +223,9 @@ int train(int argc, char** argv, examples::Job& job) {
   return examples::with_body(body, [&]<class E>(const examples::Body<E>& b) -> int {
     examples::NormalizedEnvs<E> envs(b, s.envs / ranks, int(s.threads), config.gamma, config.normalization_clip);
     if (ranks > 1) envs.obs.set_communicator(&comm), envs.reward.set_communicator(&comm);
-    std::optional<run::RunDirectory> run_dir;  // after the body: a bad body fails before files appear
-    if (root) run_dir.emplace(out);
-    if (root)
-      for (const auto& f : run_dir->removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
-    struct {
-      std::string out;
-      std::string file(const std::string& name) const { return (std::filesystem::path(out) / name).string(); }
-    } dir{out};
+    // After the body: a bad body fails before files appear.
+    const examples::RankRunFolder dir(out, root, resumed.has_value(), overwrite);
     const std::string ckpt = dir.file("checkpoint.safetensors");
-    if (root && !resumed && !overwrite)
-      for (const char* f : {"checkpoint.safetensors", "progress.csv"})
-        if (std::filesystem::exists(dir.file(f)))
-          throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
-                           ", replace it with --overwrite, or give another --out");
     Policy policy(envs.raw.morphology(), s.policy);
     std::mt19937_64 init{std::uint64_t(s.seed)};
     policy.reset(init);

@@ -32,6 +32,7 @@
 #include "odm/run/run_checkpoint.hpp"
 #include "odm/run/run_directory.hpp"
 #include "odm/run/stop_signal.hpp"
+#include "job.hpp"
 #include "pretrain_settings.hpp"
 #ifdef ODM_EXAMPLES_HDF5
 #include "odm/data/d4rl_file.hpp"
@@ -247,12 +248,7 @@ int pretrain(int argc, char** argv, dist::Communicator& comm) {
       throw std::invalid_argument("--resume continues the run with its own settings (stored in " + resume +
                                   "); drop --config, --preset, the ablation flags and settings");
     s = resolve_pretrain_settings(parse_pretrain_config(resumed->text("odm.pretrain.settings"), resume, ""), "", {});
-    const long saved_ranks = resumed->has("odm.ranks") ? resumed->integer("odm.ranks", 1, 1 << 20) : 1;
-    if (saved_ranks != ranks)
-      throw std::invalid_argument("--resume: " + resume + " is a run of " + std::to_string(saved_ranks) +
-                                  " rank(s), this job has " + std::to_string(ranks) + "; resume it with " +
-                                  (saved_ranks == 1 ? std::string("one process (no mpirun)")
-                                                    : "mpirun -np " + std::to_string(saved_ranks)));
+    refuse_other_rank_count(*resumed, resume, ranks);
   } else {
     if (config.empty()) throw std::invalid_argument("--config: give the run's config file (odm pretrain --help)");
     const std::string text = io::read_text_file(config, "config");
@@ -276,20 +272,8 @@ int pretrain(int argc, char** argv, dist::Communicator& comm) {
   pretrain::Pretrainer<float> trainer(model, data.sources, pretrain::Curriculum(data.spec), trainer_config(s), comm);
   const pretrain::Curriculum& plan = trainer.curriculum();
 
-  std::optional<run::RunDirectory> run_dir;  // rank 0's: it alone writes
-  if (root) run_dir.emplace(out);
-  if (root)
-    for (const auto& f : run_dir->removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
-  struct {
-    std::string out;
-    std::string file(const std::string& name) const { return (std::filesystem::path(out) / name).string(); }
-  } dir{out};
+  const RankRunFolder dir(out, root, resumed.has_value(), overwrite);  // rank 0 alone writes
   const std::string ckpt = dir.file("checkpoint.safetensors");
-  if (root && !resumed && !overwrite)
-    for (const char* f : {"checkpoint.safetensors", "progress.csv"})
-      if (std::filesystem::exists(dir.file(f)))
-        throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
-                         ", replace it with --overwrite, or give another --out");
   run::ProgressLog<Row> log(dir.file("progress.csv"), row_columns(data.families));
   run::ProgressLog<ValidationRow> vlog(dir.file("validation.csv"), validation_columns());
   if (resumed) {
