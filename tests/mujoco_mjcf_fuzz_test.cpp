@@ -157,6 +157,14 @@ std::string mutate(std::string x, std::mt19937_64& rng) {
 
 enum class Outcome { loaded, refused };
 
+// Under the sanitizers a load runs some 10 times slower (docs/design/0047): the first quarter of
+// the seeds there, every seed in the release suite.
+#ifdef ODM_SANITIZED
+constexpr int kMutations = 750;
+#else
+constexpr int kMutations = 3000;
+#endif
+
 // Loads `xml` (as a Unimal body or as a Gymnasium body for `task`); sometimes also builds the
 // environment and steps it. Anything other than success or odm's exceptions fails the test.
 template <class Load>
@@ -196,7 +204,7 @@ void fuzz(const std::string& base, int n, std::uint64_t first_seed,
 
 TEST(MjcfFuzz, UnimalMutationsLoadOrAreRefused) {
   fuzz(
-      kUnimal, 3000, 1000000,
+      kUnimal, kMutations, 1000000,
       [](const std::string& x) {
         ModelPtr m = load_unimal_model_from_string(x, "fuzz-unimal.xml");
         return MujocoEnv(m, std::make_unique<UnimalTask>("fuzz"));
@@ -207,7 +215,7 @@ TEST(MjcfFuzz, UnimalMutationsLoadOrAreRefused) {
 TEST(MjcfFuzz, GymBodyMutationsLoadOrAreRefused) {
   const std::string hopper = read_text_file(gym_body_file("hopper"));
   fuzz(
-      hopper, 3000, 2000000,
+      hopper, kMutations, 2000000,
       [](const std::string& x) {
         return MujocoEnv(load_model_from_string(x, "fuzz-hopper.xml"), make_gym_task("hopper"));
       },

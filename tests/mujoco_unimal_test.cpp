@@ -385,6 +385,11 @@ TEST(Unimal, AllHundredBodiesLoadAndStep) {
   for (const auto& entry : fs::directory_iterator(kUnimalDir / "xml")) {
     if (entry.path().extension() != ".xml") continue;
     ++bodies;
+#ifdef ODM_SANITIZED
+    // Under the sanitizers (some 8 times slower, docs/design/0047) every fourth body; the
+    // release suite loads and steps all 100.
+    if (bodies % 4 != 1) continue;
+#endif
     const std::string stem = entry.path().stem().string();
     SCOPED_TRACE(stem);
     MujocoEnv env = make_unimal_env(entry.path());

@@ -132,6 +132,31 @@ TEST(Pretrainer, TinyCurriculumLearnsBothBodies) {
   }
 }
 
+// The model's timestep origin decides which timestep-embedding rows a batch reads (docs/design/
+// 0071): with `window` only rows 0 .. T_w - 1, whatever the episode's age (so rows past them keep
+// their first-moment state at zero); with `episode` the episodes' 30 steps reach rows past T_w.
+TEST(Pretrainer, TimestepOriginDecidesTheEmbeddingRowsTrained) {
+  for (const auto origin : {model::TimestepOrigin::window, model::TimestepOrigin::episode}) {
+    World w;
+    model::ModelConfig c = test::pretrain_test_config();
+    c.timestep_origin = origin;
+    model::OdmModel<S> model(c, w.families());
+    std::mt19937_64 init(3);
+    model.reset(init);
+    Pretrainer<S> trainer(model, w.sources, Curriculum(w.spec(8 * 6)), fast_config());
+    for (int i = 0; i < 6; ++i) trainer.step();
+    const auto& m = trainer.optimizer().state("timestep.weight").exp_avg;  // buckets x e
+    ASSERT_EQ(m.size(), c.timestep_buckets * c.width);
+    const auto rows_past_window = m.tail((c.timestep_buckets - c.window) * c.width);
+    const auto first_rows = m.head(c.window * c.width);
+    EXPECT_GT(first_rows.abs().maxCoeff(), 0.0f);
+    if (origin == model::TimestepOrigin::window)
+      EXPECT_EQ(rows_past_window.abs().maxCoeff(), 0.0f) << "rows past T_w were trained";
+    else
+      EXPECT_GT(rows_past_window.abs().maxCoeff(), 0.0f) << "episode steps past T_w never reached their rows";
+  }
+}
+
 struct Snapshot {
   std::vector<std::vector<S>> values;
   std::vector<optim::AdamParamState<S>> states;

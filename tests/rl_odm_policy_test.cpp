@@ -99,6 +99,37 @@ TEST(OdmPolicy, FlatHeadsAreTheGridAtTheBodysCells) {
   EXPECT_TRUE(RowMatrix<double>(net.heads.value.value()) == RowMatrix<double>(direct.value.value()));
 }
 
+// Acting follows the model's timestep origin (docs/design/0071): with `window` a window's episode
+// steps 7, 8, 9 act as 0, 1, 2 (what pretraining gave such a model); with `episode` they are read.
+TEST(OdmPolicy, TimestepsFollowTheModelsOrigin) {
+  const env::Morphology body = test::tiny_body();
+  for (const auto origin : {model::TimestepOrigin::window, model::TimestepOrigin::episode}) {
+    model::ModelConfig c = test::tiny_config();
+    c.timestep_buckets = 16;
+    c.timestep_origin = origin;
+    model::OdmModel<double> model(c, {model::family_of(body, "tiny")});
+    std::mt19937_64 rng(5);
+    model.reset(rng);
+    OdmActorCritic<double> policy(model, "tiny", body);
+    const Index T = 3;
+    auto mean_for = [&](std::initializer_list<Index> steps) {
+      ObservationWindow<double> w(body, 1, T);
+      w.flat = test::random_matrix(T, body.flat_obs_size(), 8);
+      w.previous_actions = test::random_matrix(T, body.flat_action_size(), 9);
+      Index h = 0;
+      for (Index s : steps) w.timesteps(0, h++) = s;
+      ad::Graph<double> g;
+      auto net = policy.build(g, 1);
+      policy.set_observations(net, w.view());
+      g.forward();
+      return Eigen::MatrixXd(net.heads.mean.value());
+    };
+    const Eigen::MatrixXd late = mean_for({7, 8, 9}), early = mean_for({0, 1, 2});
+    if (origin == model::TimestepOrigin::window) EXPECT_TRUE(late == early);
+    else EXPECT_GT((late - early).cwiseAbs().maxCoeff(), 1e-6);
+  }
+}
+
 TEST(OdmPolicy, UnknownFamilyIsRefusedByName) {
   const env::Morphology body = test::tiny_body();
   model::OdmModel<float> model(test::tiny_config(), {model::family_of(body, "tiny")});

@@ -215,10 +215,12 @@ std::string help_text() {
   return h;
 }
 
-// The model's sizes as config lines ("model = ...", "layout = ...", "prompt = ..."), and back.
+// The model's sizes as config lines ("model = ...", "layout = ...", "prompt = ...", "timesteps = ..."),
+// and back.
 std::string model_text(const PretrainSettings& p) {
   return "model = " + p.model_preset + "\nlayout = " + std::string(model::layout_name(p.model.layout)) +
-         "\nprompt = " + (p.model.prompt ? "true" : "false") + "\n";
+         "\nprompt = " + (p.model.prompt ? "true" : "false") +
+         "\ntimesteps = " + std::string(model::timestep_origin_name(p.model.timestep_origin)) + "\n";
 }
 model::ModelConfig model_from_text(const std::string& text, const std::string& source) {
   PretrainSettings p;
@@ -231,10 +233,12 @@ model::ModelConfig model_from_text(const std::string& text, const std::string& s
   }
   for (const auto& [k, v] : kv)
     if (k == "model") find_pretrain_key("model")->read(p, v);
+  // Finetuning checkpoints from before the key existed acted and trained on episode steps.
+  p.model.timestep_origin = model::TimestepOrigin::episode;
   for (const auto& [k, v] : kv)
     if (k != "model") {
       const PretrainKey* key = find_pretrain_key(k);
-      if (!key || (k != "layout" && k != "prompt")) throw io::CheckpointError(source + ": unknown model key '" + printable(k) + "'");
+      if (!key || (k != "layout" && k != "prompt" && k != "timesteps")) throw io::CheckpointError(source + ": unknown model key '" + printable(k) + "'");
       key->read(p, v);
     }
   return p.model;

@@ -63,6 +63,8 @@ inline model::ModelConfig pretrain_model_preset(const std::string& name) {
     c.encoder_ffn = 256;
     c.time_layers = 2;
     c.time_ffn = 256;
+    // The tuned default's choice, kept from before acting knew episode steps (docs/design/0071).
+    c.timestep_origin = model::TimestepOrigin::window;
     return c;
   }
   if (name == "tiny") {  // the paper's structure at toy sizes: tests and a first try in seconds
@@ -74,6 +76,7 @@ inline model::ModelConfig pretrain_model_preset(const std::string& name) {
     c.time_layers = 1;
     c.time_ffn = 32;
     c.window = 4;
+    c.timestep_origin = model::TimestepOrigin::window;
     return c;
   }
   if (name == "paper" || name == "code") return model::preset(name);
@@ -164,7 +167,7 @@ inline const std::vector<PretrainKey>& pretrain_keys() {
   static const std::vector<PretrainKey> keys = {
       {"model", "small, tiny, paper, code", "model sizes (docs/model.md; small: e 64, 2 x 256 encoder and time layers; tiny: e 16, 1 x 32, T_w 4)",
        [](PretrainSettings& s, const std::string& v) {
-         s.model = pretrain_model_preset(v);  // applied before layout and prompt (resolve_pretrain_settings)
+         s.model = pretrain_model_preset(v);  // applied before layout, prompt and timesteps (resolve_pretrain_settings)
          s.model_preset = v;
        },
        [](const PretrainSettings& s) { return s.model_preset; }},
@@ -178,6 +181,15 @@ inline const std::vector<PretrainKey>& pretrain_keys() {
       {"prompt", "true, false", "the morphology prompt token (--no-prompt: false)",
        [](PretrainSettings& s, const std::string& v) { s.model.prompt = switch_of("prompt", v); },
        [](const PretrainSettings& s) { return std::string(s.model.prompt ? "true" : "false"); }},
+      {"timesteps", "episode, window",
+       "where the timestep embedding counts from: the step within the episode (the paper's) or the "
+       "window's first step (small and tiny models); acting follows what the checkpoint says (docs/design/0071)",
+       [](PretrainSettings& s, const std::string& v) {
+         if (v == "episode") s.model.timestep_origin = model::TimestepOrigin::episode;
+         else if (v == "window") s.model.timestep_origin = model::TimestepOrigin::window;
+         else throw std::invalid_argument("timesteps: '" + printable(v) + "' (known: episode, window)");
+       },
+       [](const PretrainSettings& s) { return std::string(model::timestep_origin_name(s.model.timestep_origin)); }},
       whole("batch", &PretrainSettings::batch, 1, 4096, "windows of T_w steps per batch"),
       real("lr", &PretrainSettings::lr, 0, 1, true, "peak learning rate (AdamW)"),
       {"schedule", "constant, cosine", "learning-rate schedule over the whole run (cosine: linear warm-up, then to min_lr)",
@@ -306,7 +318,7 @@ inline PretrainSettings resolve_pretrain_settings(const PretrainConfigFile& file
   if (!preset_flag.empty() && !file.preset.empty() && preset_flag != file.preset)
     throw std::invalid_argument("--preset " + preset_flag + " contradicts 'preset = " + file.preset + "' in the config");
   PretrainSettings s = pretrain_preset(preset);
-  // `model` first, so layout and prompt given anywhere apply to the chosen sizes.
+  // `model` first, so layout, prompt and timesteps given anywhere apply to the chosen sizes.
   for (const auto& [k, v] : file.keys)
     if (k->name == "model") k->read(s, v);
   for (const auto& [name, v] : flags)

@@ -30,6 +30,17 @@ inline std::string_view layout_name(Layout l) {
   return l == Layout::interleaved ? "interleaved" : "step_tokens";
 }
 
+// Where a window's timesteps count from (docs/design/0071). Training and acting must agree, so
+// the model carries it and both read it here.
+enum class TimestepOrigin {
+  episode,  // the step within the episode (the paper's, as Decision Transformer)
+  window,   // the step since the window's first valid step: 0 .. T_w - 1, whatever the episode's age
+};
+
+inline std::string_view timestep_origin_name(TimestepOrigin o) {
+  return o == TimestepOrigin::episode ? "episode" : "window";
+}
+
 struct ModelConfig {
   std::string preset = "custom";
   Index width = 128;                  // e: joint tokens, step tokens and the time model
@@ -46,6 +57,7 @@ struct ModelConfig {
   bool refine_action = true;          // a-hat attends the current state's joint tokens
   bool refine_state = true;           // s-hat attends the previous action's joint tokens
   Layout layout = Layout::interleaved;
+  TimestepOrigin timestep_origin = TimestepOrigin::episode;
 
   // Throws ValueError naming the first field out of range.
   void validate(Index heads) const {

@@ -75,10 +75,6 @@ struct PretrainerConfig {
   OptimizerSettings optim;
   std::uint64_t seed = 0;
   Index validation_batches = 4;  // batches of held-out windows per dataset and validation
-  // Timesteps as acting gives them (rl::OdmActorCritic counts from the window's first real step,
-  // having no episode step count; docs/design/0046), so the pretrained policy sees at acting
-  // time the embedding rows it learned; false: the step within the episode (the paper's).
-  bool timesteps_from_window = true;
   // Micro-batches of B / shards windows a batch is split into (each with its own sampler
   // streams); a data-parallel job's ranks take shards / ranks each. 1: one batch of B, as before.
   Index shards = 1;
@@ -426,15 +422,15 @@ class Pretrainer {
     bg.exteroception = wb.extero.template cast<S>();
     bg.actions = wb.act_grid.leftCols(K * m).template cast<S>();
     Eigen::Map<RowMatrix<S>> prev(bg.previous_actions.data(), B * T, K * m);
+    const bool from_window = model_->config().timestep_origin == model::TimestepOrigin::window;
     for (Index b = 0; b < B; ++b) {
       prev.row(b * T).setZero();
       for (Index h = 1; h < T; ++h) prev.row(b * T + h) = bg.actions.row(b * T + h - 1);
+      // The model's timestep origin (model/config.hpp), as acting reads it too.
       Index since_start = 0;
       for (Index h = 0; h < T; ++h) {
         bg.valid(b, h) = wb.mask(b, h);
-        bg.timesteps(b, h) = !wb.mask(b, h)                  ? 0
-                             : config_.timesteps_from_window ? since_start++
-                                                             : Index(wb.timesteps(b, h));
+        bg.timesteps(b, h) = !wb.mask(b, h) ? 0 : from_window ? since_start++ : Index(wb.timesteps(b, h));
       }
     }
     model_->set_inputs(bg.net, {bg.observations, bg.exteroception, bg.previous_actions, bg.valid, bg.timesteps});

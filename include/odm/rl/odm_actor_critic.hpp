@@ -16,9 +16,10 @@
 // as the last-step network. Targets: window step h's action is step h + 1's previous action, the
 // current step's is the executed action PPO hands over; states are the window's own.
 //
-// The timestep a step gets is its step within the episode where the windows carry it (rollouts
-// and WindowedActor do: docs/design/0066), as the pretraining sampler gives it; else its index
-// since the window's first valid step.
+// The timestep a step gets follows the model's timestep origin (model/config.hpp, docs/design/
+// 0071), as pretraining gave it: `episode`, its step within the episode where the windows carry it
+// (rollouts and WindowedActor do: docs/design/0066), else its index since the window's first
+// valid step; `window`, always that index.
 #pragma once
 
 #include <memory>
@@ -225,6 +226,7 @@ class OdmActorCritic {
     if (steps && (steps->rows() != B || steps->cols() != T))
       throw ShapeError("odm::rl::OdmActorCritic: timesteps are " + shape_string(steps->rows(), steps->cols()) +
                        ", the windows " + shape_string(B, T));
+    if (model_->config().timestep_origin == model::TimestepOrigin::window) steps = nullptr;
     for (Index b = 0; b < B; ++b) {
       Index since_start = 0;
       for (Index h = 0; h < T; ++h) {
