@@ -87,6 +87,18 @@ for body in $(grep -o 'env=[^ ]*' "$cfg" | sort -u | cut -d= -f2); do
     /usr/bin/python3 -c "import json,sys; r=json.load(sys.stdin); print(f\"| Random | {r['body']} | {r['mean_return']:.1f} +- {r['std_return']:.1f} |\")" >> "$summary"
 done
 
+# Forgetting in returns: each default run's stage checkpoint on its own body, right after its stage.
+echo -e "\n| run | body | return right after its own stage (100 episodes) |\n|---|---|---:|" >> "$summary"
+for dir in "$out"/default-seed*/; do
+  for ck in "$dir"stage-*.safetensors; do
+    [ -f "$ck" ] || continue
+    body=$(basename "$ck" .safetensors); body=${body#stage-*-}
+    [ "$body" = unimal ] && continue  # a family, not one body
+    "$odm" eval --checkpoint "$ck" --body "$body" --episodes 100 --json |
+      /usr/bin/python3 -c "import json,sys; r=json.load(sys.stdin); print(f\"| $(basename "$dir") | {r['body']} | {r['mean_return']:.1f} +- {r['std_return']:.1f} |\")" >> "$summary"
+  done
+done
+
 # Forgetting: per dataset, validation action MSE right after its stage against at the end.
 echo -e "\n| run | dataset | action MSE after its stage | at the end |\n|---|---|---:|---:|" >> "$summary"
 for dir in "$out"/default-seed*/; do

@@ -397,9 +397,11 @@ if(TARGET odm_trainer)
   # iteration takes many times longer, so these runs are shorter there and still outlast the
   # signal, which lands after the first iteration (docs/design/0047).
   if(ODM_SANITIZED)
+    set(collect_long 16384 5000)        # odm collect's long pioneer (signals land after 4 rollouts of 32)
     set(interrupt_steps 40960 20480)    # reacher2 (10 iterations of 2 x 2048), then the others
     set(exact_steps 16384 8192 16384 8192)  # reacher3_passive total, resume point; ant likewise
   else()
+    set(collect_long 65536 20000)
     set(interrupt_steps 163840 81920)
     set(exact_steps 40960 16384 24576 8192)
   endif()
@@ -461,7 +463,7 @@ endif()
 if(TARGET odm_trainer AND TARGET odm_hdf5)
   add_test(NAME example.odm_collect_and_resume
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/collect_and_resume.sh $<TARGET_FILE:odm_trainer>
-      ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_out reacher2)
+      ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_out reacher2 ${collect_long})
   set_tests_properties(example.odm_collect_and_resume PROPERTIES
     PASS_REGULAR_EXPRESSION "collect and resume: ok" TIMEOUT 300)
   foreach(case

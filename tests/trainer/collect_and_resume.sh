@@ -5,12 +5,15 @@
 # whatever moment they land) and continued with --resume ends with byte-identical files to an
 # uninterrupted collection's: every level in both layouts, the snapshots' evaluations.
 # `odm dataset info` is checked against the summary the collection printed.
-# Usage: collect_and_resume.sh <path to odm> <scratch dir> [body]
+# Usage: collect_and_resume.sh <path to odm> <scratch dir> [body] [long pioneer steps] [long level steps]
+# (the last two smaller under the sanitizers, where a step costs many times more: docs/design/0047)
 set -euo pipefail
 set -m  # job control: the background run gets SIGINT as a user's would
 odm="$1"
 dir="$2"
 body="${3:-reacher2}"
+long_steps="${4:-65536}"
+long_level="${5:-20000}"
 rm -rf "$dir"
 mkdir -p "$dir"
 # 8 iterations of 2 x 256 steps, a snapshot every 1024 steps (each second iteration), 1500-step levels.
@@ -91,8 +94,8 @@ out="$dir/twice"
 same "$out" "$dir/full" "killed twice"
 
 # A real kill -9 and a real Ctrl-C, at whatever moment they land, on a longer pioneer.
-long=(--body "$body" --steps 65536 --steps-per-env 256 --envs 2 --level-steps 20000 --snapshot-every 4096
-      --snapshot-episodes 4)
+long=(--body "$body" --steps "$long_steps" --steps-per-env 256 --envs 2 --level-steps "$long_level"
+      --snapshot-every 4096 --snapshot-episodes 4)
 "$odm" collect "${long[@]}" --out "$dir/long" > "$dir/long.log" 2>&1
 for sig in KILL INT; do
   out="$dir/sig$sig"
