@@ -148,6 +148,7 @@ odm_compile_fail(environment_ environment_concept.cpp
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
   odm_test_group(mujoco_tests FILES mujoco_bodies_test mujoco_worlds_test mujoco_gym_constants_test
+    mujoco_ragdoll_test
     LIBS odm_mujoco Threads::Threads DEFINES ODM_DATA_DIR="${ODM_DATA_DIR}")
   # The sanitized ones: the adapter, the Unimal loader, snapshots, hostile MJCF.
   odm_test_group(mujoco_input_tests FILES mujoco_env_test mujoco_unimal_test mujoco_snapshot_test

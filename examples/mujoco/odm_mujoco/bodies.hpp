@@ -1,6 +1,7 @@
 // The Gymnasium v4 bodies and tasks by name: "swimmer", "reacher", "hopper", "halfcheetah",
 // "walker2d", "ant", "humanoid", "humanoid_standup", and "ant_no_contact_forces" (Ant-v4's default
-// 27 observations; "ant" is the paper's 111). The MJCF files are ours (examples/mujoco/bodies/,
+// 27 observations; "ant" is the paper's 111), and "ragdoll", the paper's walker (ML-Agents'
+// Walker rebuilt in MuJoCo, ragdoll_task.hpp). The MJCF files are ours (examples/mujoco/bodies/,
 // written from the published body facts). No path is compiled in: the folder is found when the
 // program runs (default_body_dir), or given.
 #pragma once
@@ -15,13 +16,14 @@
 #include <system_error>
 
 #include "odm_mujoco/gym_tasks.hpp"
+#include "odm_mujoco/ragdoll_task.hpp"
 
 namespace odm::mujoco {
 
-inline const std::array<const char*, 9>& gym_task_names() {
-  static const std::array<const char*, 9> names = {
-      "swimmer", "reacher",  "hopper",           "halfcheetah",          "walker2d",
-      "ant",     "humanoid", "humanoid_standup", "ant_no_contact_forces"};
+inline const std::array<const char*, 10>& gym_task_names() {
+  static const std::array<const char*, 10> names = {
+      "swimmer",  "reacher",          "hopper",                "halfcheetah", "walker2d", "ant",
+      "humanoid", "humanoid_standup", "ant_no_contact_forces", "ragdoll"};
   return names;
 }
 
@@ -103,6 +105,7 @@ inline std::unique_ptr<Task> make_gym_task(const std::string& name) {
                                                        .qvel_noise = 0.1},
                                          /*first_obs_qpos=*/2, /*ctrl_weight=*/1e-4);
   if (name == "reacher") return std::make_unique<ReacherTask>();
+  if (name == "ragdoll") return std::make_unique<RagdollTask>();
   if (name == "ant") return std::make_unique<AntTask>(/*contact_forces=*/true);
   if (name == "ant_no_contact_forces") return std::make_unique<AntTask>(/*contact_forces=*/false);
   if (name == "humanoid") return std::make_unique<HumanoidTask>(HumanoidTask::Goal::walk);

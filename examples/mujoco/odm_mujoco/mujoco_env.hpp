@@ -101,9 +101,10 @@ class MujocoEnv {
     running_ = false;  // until this step completes: a MuJoCo error leaves the copy needing reset
     try {
       task_->before_step(m, d, action);
-      for (int i = 0; i < m->nu; ++i) d->ctrl[i] = action[std::size_t(i)];
+      task_->control(m, d, action);
       bool diverged = false;
       for (int k = 0; k < task_->frame_skip() && !diverged; ++k) {
+        if (k > 0) task_->before_substep(m, d);
         // Zeroed first: mj_resetData (inside a silent reset) zeroes them and sets the one that
         // fired back to 1, so comparing with the old count could miss a repeat.
         for (int w : kFailureWarnings) d->warning[w].number = 0;

@@ -40,6 +40,15 @@ class Task {
   virtual void observe(const mjModel* m, const mjData* d, env::Observation& obs) const = 0;
   // Called before the action is simulated (pre-step quantities, Reacher's pre-step reward).
   virtual void before_step(const mjModel* m, const mjData* d, std::span<const double> action) = 0;
+  // Turns the action into controls, once per step after before_step: by default ctrl = action
+  // (one entry per actuator). A task whose actions are not motor commands (the ragdoll's target
+  // angles and strengths) writes ctrl itself here, or per physics step in before_substep.
+  virtual void control(const mjModel* m, mjData* d, std::span<const double> action) {
+    for (int i = 0; i < m->nu; ++i) d->ctrl[i] = action[std::size_t(i)];
+  }
+  // Called before each of the frame_skip physics steps after the first (a controller running at
+  // the physics rate); control() covers the first.
+  virtual void before_substep(const mjModel*, mjData*) {}
   virtual double reward(const mjModel* m, const mjData* d, std::span<const double> action) = 0;
   virtual bool terminated(const mjModel* m, const mjData* d) const = 0;
   // Snapshot of the state that lives across steps (none by default).
