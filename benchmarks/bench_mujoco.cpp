@@ -11,6 +11,9 @@
 // `overhead_vs_physics_%` compares with raw mj_step plus the mj_rnePostConstraint that ant and
 // humanoid need for their contact forces (Gymnasium v4 calls it on every step too).
 //
+// The ragdoll's raw loop cannot follow its trajectory (its actions are PD targets and
+// strengths, not motor commands): its overhead is against physics of a similar motion only.
+//
 // BM_vector_speedup/<body>: VectorEnv of 16 copies on 1 and on 2 threads, bursts alternated;
 // `speedup` = time(1 thread) / time(2 threads). Target: >= 1.8.
 #include <benchmark/benchmark.h>
@@ -122,7 +125,10 @@ void BM_adapter_vs_raw(benchmark::State& state, const std::string& body) {
         std::copy(e.warmstart.begin(), e.warmstart.end(), d->qacc_warmstart);
       }
       const auto a = action(t);
-      for (Index i = 0; i < n; ++i) d->ctrl[i] = a[std::size_t(i)];
+      // The first nu actions as motor commands: the ragdoll's 39 actions are 26 targets and 13
+      // strengths its PD law turns into torques, so for it this loop is the physics of a similar
+      // motion, not the same one (same_trajectory = 0).
+      for (int i = 0; i < m->nu; ++i) d->ctrl[i] = a[std::size_t(i)];
       for (int k = 0; k < skip; ++k) mj_step(m, d);
       if (with_contact_forces) mj_rnePostConstraint(m, d);
     }
@@ -204,7 +210,7 @@ std::string first_unimal() {
 
 const bool registered = [] {
   std::vector<std::pair<std::string, std::string>> bodies = {
-      {"hopper", "hopper"}, {"ant", "ant"}, {"humanoid", "humanoid"}};
+      {"hopper", "hopper"}, {"ant", "ant"}, {"humanoid", "humanoid"}, {"ragdoll", "ragdoll"}};
   const std::string unimal = first_unimal();
   if (!unimal.empty()) bodies.emplace_back("unimal", unimal);
   for (const auto& [label, body] : bodies) {
