@@ -28,7 +28,8 @@ for s in $seeds; do
   [[ -f "$dir.eval.log" ]] && continue
   start=$(date +%s)
   if [[ -f "$dir/checkpoint.safetensors" ]]; then
-    run train --resume "$dir/checkpoint.safetensors" --out "$dir" --steps "$steps" --threads "$threads" \
+    run train --body ragdoll --resume "$dir/checkpoint.safetensors" --out "$dir" --steps "$steps" \
+      --threads "$threads" \
       >> "$dir.train.log" 2>&1
   else
     rm -rf "$dir"

@@ -10,6 +10,7 @@
 #include <random>
 #include <vector>
 
+#include "odm/env/vector_env.hpp"
 #include "odm_mujoco/bodies.hpp"
 
 namespace odm::mujoco {
@@ -148,6 +149,26 @@ TEST(Ragdoll, SameSeedSamePushesAndTrajectoryBitForBit) {
   const Rollout rq = rollout(quiet, 11, 400);
   EXPECT_EQ(rq.pushes, 0);
   EXPECT_FALSE(same_bits(rq.trace, ra.trace));
+}
+
+// VectorEnv copies (auto-resetting) follow the same trajectories on 1 and 2 threads.
+TEST(Ragdoll, OneAndTwoThreadsAgreeBitForBit) {
+  auto make = [](Index) { return ragdoll(); };
+  env::VectorEnv<MujocoEnv> one(make, 4, 1), two(make, 4, 2);
+  RowMatrix<double> act(4, 39);
+  auto go = [&](env::VectorEnv<MujocoEnv>& v) {
+    std::vector<double> out;
+    v.reset(8);
+    for (int t = 0; t < 120; ++t) {
+      for (Index i = 0; i < act.size(); ++i) act.data()[i] = std::sin(0.3 * t + 0.7 * double(i));
+      v.step(act);
+      out.insert(out.end(), v.flat_observations().data(),
+                 v.flat_observations().data() + v.flat_observations().size());
+      out.insert(out.end(), v.rewards().data(), v.rewards().data() + v.rewards().size());
+    }
+    return out;
+  };
+  EXPECT_TRUE(same_bits(go(one), go(two)));
 }
 
 TEST(Ragdoll, SnapshotMidPushResumesBitEqual) {
