@@ -92,8 +92,8 @@ TEST(Ragdoll, ResetObservationAndStrength) {
 }
 
 // The reward by hand: the whole body sliding at 4 m/s toward the target, facing it:
-// (1 - ((10 - 4) / 10)^2)^2 * (1 + 1) / 2 = 0.4096; facing away halves nothing but the second
-// factor: (cos(pi) + 1) / 2 = 0.
+// (1 - ((10 - 4) / 10)^2)^2 * (1 + 1) / 2 = 0.4096; at 10 m/s the first factor is 1; facing
+// away the second is (cos(pi) + 1) / 2 = 0, facing sideways (cos(pi/2) + 1) / 2 = 0.5.
 TEST(Ragdoll, RewardMatchesHandComputation) {
   MujocoEnv env = ragdoll();
   env.reset(9);
