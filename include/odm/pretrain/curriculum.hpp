@@ -1,8 +1,9 @@
 // Curriculum: which dataset each pretraining batch comes from (the paper's Algorithm 1).
 //
 //   stages    one body family each (its modules train; every other family's are frozen), in the
-//             paper's order by default: hopper, halfcheetah, walker2d, ant, walker (the ragdoll),
-//             unimal; a family the paper does not name goes after them, in the order given;
+//             paper's order by default: hopper, halfcheetah, walker2d, ant, ragdoll (the paper's
+//             walker, docs/design/0072), unimal; a family the paper does not name goes after them,
+//             in the order given;
 //   pioneers  a stage's datasets, rotated: `rotate_every` batches from one, then the next, round
 //             and round; expert first by default (expert, medium-expert, medium, medium-replay,
 //             random, then any other level), or in the order given;
@@ -32,7 +33,7 @@ namespace odm::pretrain {
 // The paper's body order ("from the easiest to the most complex") and pioneer order.
 inline const std::vector<std::string>& paper_body_order() {
   static const std::vector<std::string> order = {"hopper", "halfcheetah", "walker2d", "ant",
-                                                 "walker", "unimal"};
+                                                 "ragdoll", "unimal"};
   return order;
 }
 inline const std::vector<std::string>& pioneer_level_order() {
