@@ -33,6 +33,8 @@ endforeach()
 if(TARGET odm_mujoco)
   target_link_libraries(odm_trainer PRIVATE odm_mujoco)
   target_compile_definitions(odm_trainer PRIVATE ODM_EXAMPLES_MUJOCO)
+  # odm generate: the body generator in a unit of its own, without the PPO and model headers.
+  target_sources(odm_trainer PRIVATE trainer/generate_command.cpp)
 endif()
 # With odm::mpi, `mpirun -np N odm train ...` trains data-parallel (examples/trainer/job.hpp).
 if(TARGET odm_mpi)

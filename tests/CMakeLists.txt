@@ -148,6 +148,7 @@ odm_compile_fail(environment_ environment_concept.cpp
 # The MuJoCo adapter (examples/mujoco), when libmujoco-dev was found.
 if(TARGET odm_mujoco)
   odm_test_group(mujoco_tests FILES mujoco_bodies_test mujoco_worlds_test mujoco_gym_constants_test
+    mujoco_generator_test
     LIBS odm_mujoco Threads::Threads DEFINES ODM_DATA_DIR="${ODM_DATA_DIR}")
   # The sanitized ones: the adapter, the Unimal loader, snapshots, hostile MJCF.
   odm_test_group(mujoco_input_tests FILES mujoco_env_test mujoco_unimal_test mujoco_snapshot_test
@@ -231,6 +232,38 @@ if(TARGET odm_trainer AND TARGET odm_mujoco)
   add_test(NAME example.odm_task_needs_unimal COMMAND odm_trainer train --body hopper --task vt)
   set_tests_properties(example.odm_task_needs_unimal PROPERTIES
     PASS_REGULAR_EXPRESSION "--task vt: tasks are for Unimal bodies \\(--unimal <file>\\); --body hopper has its own")
+  # odm generate (docs/design/0073): the same seed twice gives the same files, which a short
+  # training run reads as any Unimal file; bad flags and a seed out of tries are named.
+  set(gen ${CMAKE_CURRENT_BINARY_DIR}/odm_generate)
+  add_test(NAME example.odm_generate_same_seed_same_files COMMAND bash -c
+    "set -e; rm -rf \"$1\"; \"$0\" generate --count 3 --seed 3 --out \"$1/a\"; \"$0\" generate --count 3 --seed 3 --out \"$1/b\"; \
+     diff -r \"$1/a\" \"$1/b\"; test $(ls \"$1/a/xml\" | wc -l) = 3; test $(ls \"$1/a/metadata\" | wc -l) = 3; \
+     \"$0\" train --unimal \"$1/a/xml/gen-3-0000.xml\" --steps 2048 --envs 1 --out \"$1/run\""
+    $<TARGET_FILE:odm_trainer> ${gen})
+  set_tests_properties(example.odm_generate_same_seed_same_files PROPERTIES
+    PASS_REGULAR_EXPRESSION "body unimal:[^ ]*odm_generate/a/xml/gen-3-0000.xml")
+  foreach(bad "count 0|--count: '0' is not an integer in \\[1, 100000\\]"
+              "max-limbs 12|--max-limbs: '12' is not an integer in \\[1, 11\\]"
+              "min-limbs 5 --max-limbs 3|--max-limbs 3 is below --min-limbs 5"
+              "seed -1|--seed: '-1' is not an integer in \\[0, "
+              "colour red|unknown flag --colour"
+              "tries 1 --count 6 --seed 5|generator seed 5 gave no valid body [0-9]+ in 1 tries \\(the last: ")
+    string(REPLACE "|" ";" parts "${bad}")
+    list(GET parts 0 flags)
+    list(GET parts 1 want)
+    string(REPLACE " " ";" flags "--${flags}")
+    string(MAKE_C_IDENTIFIER "${flags}" id)
+    add_test(NAME example.odm_generate_refuses_${id} COMMAND odm_trainer generate ${flags} --out ${gen}_refused)
+    set_tests_properties(example.odm_generate_refuses_${id} PROPERTIES PASS_REGULAR_EXPRESSION "${want}")
+  endforeach()
+  add_test(NAME example.odm_generate_keeps_other_files COMMAND bash -c
+    "rm -rf \"$1\" && mkdir -p \"$1/xml\" && echo mine > \"$1/xml/gen-3-0000.xml\" && \"$0\" generate --seed 3 --out \"$1\"; grep -x mine \"$1/xml/gen-3-0000.xml\""
+    $<TARGET_FILE:odm_trainer> ${gen}_kept)
+  set_tests_properties(example.odm_generate_keeps_other_files PROPERTIES PASS_REGULAR_EXPRESSION
+    "gen-3-0000.xml already exists with other contents; choose another --out or seed\nmine")
+  add_test(NAME example.odm_generate_needs_out COMMAND odm_trainer generate --count 1)
+  set_tests_properties(example.odm_generate_needs_out PROPERTIES
+    PASS_REGULAR_EXPRESSION "--out: give the folder to write the bodies to")
 endif()
 
 # The example trainer (examples/trainer, program `odm`): a short run, evaluation of its checkpoint,

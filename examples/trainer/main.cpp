@@ -39,6 +39,7 @@
 #include "command_line.hpp"
 #include "eval_command.hpp"
 #include "finetune_command.hpp"
+#include "generate_command.hpp"
 #include "job.hpp"
 #include "metamorph_command.hpp"
 #include "ppo_run_logs.hpp"
@@ -400,7 +401,8 @@ int main(int argc, char** argv) {
                 "  eval      evaluate a checkpoint or the Random baseline (odm eval --help)\n"
                 "  render    pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n"
                 "  collect   a pioneer and its D4RL levels of data (odm collect --help)\n"
-                "  dataset   a dataset file's statistics (odm dataset info FILE)\n");
+                "  dataset   a dataset file's statistics (odm dataset info FILE)\n"
+                "  generate  new Unimal-like bodies as MJCF (odm generate --count N --seed S --out DIR)\n");
     return command.empty() ? 2 : 0;
   }
   std::optional<examples::Job> job;
@@ -415,7 +417,8 @@ int main(int argc, char** argv) {
     if (command == "render") return examples::render(argc - 1, argv + 1);
     if (command == "collect") return examples::collect(argc - 1, argv + 1);
     if (command == "dataset") return examples::dataset_command(argc - 1, argv + 1);
-    std::fprintf(stderr, "odm: unknown command '%s' (known: train, pretrain, finetune, eval, render, collect, dataset)\n", printable(command).c_str());
+    if (command == "generate") return examples::generate(argc - 1, argv + 1);
+    std::fprintf(stderr, "odm: unknown command '%s' (known: train, pretrain, finetune, eval, render, collect, dataset, generate)\n", printable(command).c_str());
     return 2;
   } catch (const IoError& e) {  // the machine failed (a full disk, a file-size limit): status 1
     if (job && job->ranks() > 1) job->comm().abort("odm " + command + ": " + e.what());
