@@ -102,6 +102,11 @@ TEST(UnimalGenerator, BatchLoadsInRangeAndSteps) {
       const int hi = int(std::lround(m->jnt_range[2 * j + 1] * 180 / std::numbers::pi));
       EXPECT_TRUE(ranges.count({lo, hi})) << joint_name(m, j) << " " << lo << " " << hi;
     }
+    {  // mirror symmetric about the xz plane, as DERL requires: the centre of mass on it
+      DataPtr d(mj_makeData(m));
+      mj_forward(m, d.get());
+      EXPECT_LT(std::abs(d->subtree_com[3 * 1 + 1]), 1e-12);
+    }
     std::mt19937_64 rng{std::uint64_t(i)};
     std::uniform_real_distribution<double> u(-1, 1);
     std::vector<double> action(std::size_t(m->nu));

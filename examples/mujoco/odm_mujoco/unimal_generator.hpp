@@ -176,11 +176,11 @@ inline GeneratedDesign grow_unimal_design(Rng& rng, const GeneratorConfig& cfg) 
   const int thetas = 8;
   const std::array<int, 3> phis = {90, 135, 180};
 
-  auto make_limb = [&](int site, int theta, int phi, const GeneratedLimb& params) {
+  auto make_limb = [&](int site, V3 dir, const GeneratedLimb& params) {
     const GrowthSite& s = sites[std::size_t(site)];
     GeneratedLimb l = params;
     l.parent = s.limb;
-    l.dir = direction(theta, phi);
+    l.dir = dir;
     const double parent_r = s.limb < 0 ? derl::kTorsoRadius : derl::kLimbRadius;
     // The body starts on the parent's surface (DERL: site pos + sph2cart(parent radius)).
     l.pos = round2(add(s.pos, mul(l.dir, parent_r)));
@@ -234,10 +234,14 @@ inline GeneratedDesign grow_unimal_design(Rng& rng, const GeneratorConfig& cfg) 
         if (dot(pd, d) < -0.999) continue;             // folded back onto its parent
       }
       const std::size_t before = g.limbs.size();
-      g.limbs.push_back(make_limb(site, theta, phi, params));
+      const V3 dir = direction(theta, phi);
+      g.limbs.push_back(make_limb(site, dir, params));
       if (count == 2) {
+        // The mirror image's direction is this one's with y negated, exactly: computed from
+        // 360 - theta, sin and cos can differ in the last bit and round a coordinate that sits
+        // on a half (0.225) the other way, which would break the symmetry.
         const int other_site = mirror_site ? s.mirror : site;
-        g.limbs.push_back(make_limb(other_site, (360 - theta) % 360, phi, params));
+        g.limbs.push_back(make_limb(other_site, {dir[0], -dir[1], dir[2]}, params));
         g.limbs[before].mirror = int(before + 1);
         g.limbs[before + 1].mirror = int(before);
       }
