@@ -531,6 +531,11 @@ if(TARGET odm_mpi)
                 ${CMAKE_CURRENT_BINARY_DIR}/dist_trainer_runs)
       set_tests_properties(dist.odm_train_two_ranks PROPERTIES
         PASS_REGULAR_EXPRESSION "dist trainer: ok" TIMEOUT 300 PROCESSORS 2)
+      add_test(NAME dist.odm_metamorph_two_ranks
+        COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/metamorph.sh $<TARGET_FILE:odm_trainer>
+                ${CMAKE_CURRENT_BINARY_DIR}/dist_metamorph_runs)
+      set_tests_properties(dist.odm_metamorph_two_ranks PROPERTIES
+        PASS_REGULAR_EXPRESSION "dist metamorph: ok" TIMEOUT 300 PROCESSORS 2)
     endif()
   endif()
 endif()
@@ -555,6 +560,18 @@ if(TARGET odm_hdf5)
               $<TARGET_FILE:pretrain_fixture_datasets> ${CMAKE_CURRENT_BINARY_DIR}/dist_pretrain_runs)
     set_tests_properties(dist.odm_pretrain_two_ranks PROPERTIES
       PASS_REGULAR_EXPRESSION "dist pretrain: ok" TIMEOUT 300 PROCESSORS 2)
+    # The other trainers under mpirun -np 2 (issue 20): equal to one process of 2 shards, resume,
+    # refusal of another rank count (finetune from scratch and pretrained, DT bit for bit).
+    add_test(NAME dist.odm_finetune_two_ranks
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/finetune.sh $<TARGET_FILE:odm_trainer>
+              $<TARGET_FILE:pretrain_fixture_datasets> ${CMAKE_CURRENT_BINARY_DIR}/dist_finetune_runs)
+    set_tests_properties(dist.odm_finetune_two_ranks PROPERTIES
+      PASS_REGULAR_EXPRESSION "dist finetune: ok" TIMEOUT 300 PROCESSORS 2)
+    add_test(NAME dist.odm_dt_two_ranks
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/dist/dt.sh $<TARGET_FILE:odm_trainer>
+              $<TARGET_FILE:pretrain_fixture_datasets> ${CMAKE_CURRENT_BINARY_DIR}/dist_dt_runs)
+    set_tests_properties(dist.odm_dt_two_ranks PROPERTIES
+      PASS_REGULAR_EXPRESSION "dist dt: ok" TIMEOUT 300 PROCESSORS 2)
   endif()
   # odm train --algo dt end to end: Ctrl-C and --resume byte-identical, NaN, eval, bad input.
   add_test(NAME trainer.dt_end_to_end

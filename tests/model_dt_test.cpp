@@ -2,7 +2,8 @@
 // parameter of a tiny model (dropout on, with the masks held fixed; padding in one window), the
 // causal structure (an action never sees its own or later actions, a padded step changes
 // nothing), the LinearWarmup schedule, and the errors for bad input (sizes, NaN target returns,
-// another body's dataset).
+// another body's dataset); the trainer's shards: two ranks (threads, support/thread_communicator.hpp)
+// end bit-equal to one process of the same shards.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -13,6 +14,7 @@
 #include "odm/offline/dt_trainer.hpp"
 #include "odm/rl/dt_agent.hpp"
 #include "support/error_of.hpp"
+#include "support/thread_communicator.hpp"
 
 namespace {
 
@@ -172,6 +174,67 @@ TEST(DecisionTransformer, BadInputIsNamed) {
   d.body = good;
   EXPECT_NE(error_of<ValueError>([&] { offline::DtTrainer<double> t(m, d, bad); }).find("return_scale is 0"),
             std::string::npos);
+}
+
+// A small random reacher dataset: 6 episodes of 9 steps, finished (statistics).
+data::Dataset random_reacher_data() {
+  data::Dataset d;
+  d.body = reacher(2);
+  d.resize(54);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<float> n;
+  for (auto* m : {&d.observations, &d.next_observations, &d.actions})
+    for (Index i = 0; i < m->size(); ++i) m->data()[i] = n(rng);
+  for (Index i = 0; i < d.rewards.size(); ++i) d.rewards[i] = n(rng);
+  for (std::size_t e = 0; e < 6; ++e) d.timeouts[e * 9 + 8] = 1;
+  d.finish();
+  return d;
+}
+
+// The parameters after `steps` updates of a tiny model from one seed.
+std::vector<double> trained(const data::Dataset& d, offline::DtTrainerConfig tc, int steps,
+                            dist::Communicator& comm = dist::single_process()) {
+  model::DtConfig c = tiny();
+  c.max_timestep = 12;
+  model::DecisionTransformer<double> m(c);
+  std::mt19937_64 init(3);
+  m.reset(init);
+  offline::DtTrainer<double> t(m, d, tc, comm);
+  for (int k = 0; k < steps; ++k) t.step();
+  std::vector<double> out;
+  for (const auto& p : nn::parameters<double>(m)) out.insert(out.end(), p.slot->value, p.slot->value + p.size());
+  return out;
+}
+
+TEST(DtTrainer, TwoRanksEqualOneProcessOfTwoShards) {
+  const data::Dataset d = random_reacher_data();
+  offline::DtTrainerConfig tc;
+  tc.batch = 8, tc.warmup = 2, tc.lr = 1e-2, tc.shards = 2;
+  const std::vector<double> one = trained(d, tc, 5);
+  std::vector<std::vector<double>> ranks(2);
+  test::ThreadRanks threads(2);
+  threads.run([&](dist::Communicator& comm) { ranks[std::size_t(comm.rank())] = trained(d, tc, 5, comm); });
+  EXPECT_EQ(ranks[0], ranks[1]) << "the replicas drifted apart";
+  EXPECT_EQ(ranks[0], one) << "2 ranks of 1 shard are not 1 process of 2 shards";
+  tc.shards = 1;  // another split draws other windows: the check can fail
+  EXPECT_NE(trained(d, tc, 5), one);
+}
+
+TEST(DtTrainer, ShardsThatDoNotSplitAreRefused) {
+  const data::Dataset d = random_reacher_data();
+  offline::DtTrainerConfig tc;
+  tc.batch = 8, tc.shards = 3;
+  EXPECT_NE(error_of<ValueError>([&] { trained(d, tc, 0); }).find("shards 3 must divide the batch (8 windows)"),
+            std::string::npos);
+  tc.shards = 1;
+  test::ThreadRanks threads(2);
+  std::string why;
+  try {
+    threads.run([&](dist::Communicator& comm) { trained(d, tc, 0, comm); });
+  } catch (const ValueError& e) {
+    why = e.what();
+  }
+  EXPECT_NE(why.find("shards 1 do not split over 2 ranks"), std::string::npos) << why;
 }
 
 }  // namespace

@@ -121,6 +121,33 @@ TEST(MultiBodyEnv, SnapshotResumesBodiesAndEpisodesExactly) {
   EXPECT_EQ(tail_a, tail_b);
 }
 
+// A data-parallel rank's share (docs/design/0064): copies [2, 4) of 4, reset with their seeds,
+// run the bodies and steps copies 2 and 3 run in one environment holding all 4 (3 bodies, so
+// the first body of a copy depends on its global index).
+TEST(MultiBodyEnv, ARanksShareOfTheCopiesRunsAsInOneProcess) {
+  Bodies::BodySpec brief = reacher(2, 30);
+  brief.name = "reacher2-30";
+  const std::vector<Bodies::BodySpec> specs = {reacher(2), reacher(3), brief};
+  Bodies all(specs, 4, 1), half(specs, 2, 1), wrong(specs, 2, 1);
+  half.set_first_copy(2);
+  all.reset(21), half.reset(21 + 2), wrong.reset(21 + 2);
+  RowMatrix<double> a4(4, all.morphology().flat_action_size()), a2(2, all.morphology().flat_action_size());
+  std::vector<double> want, got, unshifted;
+  for (int t = 0; t < 140; ++t) {
+    for (Index i = 0; i < a4.size(); ++i) a4.data()[i] = std::sin(0.37 * double(t) + double(i % a4.cols()) + double(i / a4.cols()));
+    a2 = a4.bottomRows(2);
+    all.step(a4), half.step(a2), wrong.step(a2);
+    for (Index i = 0; i < 2; ++i) {
+      want.push_back(all.reward(2 + i) + 100.0 * double(all.body_of(2 + i)));
+      got.push_back(half.reward(i) + 100.0 * double(half.body_of(i)));
+      unshifted.push_back(wrong.reward(i) + 100.0 * double(wrong.body_of(i)));
+    }
+  }
+  EXPECT_EQ(got, want);
+  EXPECT_NE(unshifted, want);  // without the offset copy 2 would start on body 0
+  EXPECT_NE(test::error_of<ValueError>([&] { half.set_first_copy(-1); }).find("set_first_copy: -1 < 0"), std::string::npos);
+}
+
 env::Morphology tiny_layout() {
   Bodies venv({reacher(2), reacher(3)}, 2, 1);
   return venv.morphology();

@@ -2,7 +2,9 @@
 // (include/odm/model/decision_transformer.hpp), its offline trainer (include/odm/offline), a
 // dataset file (data::read_d4rl), the run machinery of include/odm/run (run directory, progress
 // log, checkpoints with the whole run state for an exact resume, the stop signal) and the acting
-// path (rl::DtAgent through rl::evaluate). docs/baselines.md, docs/design/0070.
+// path (rl::DtAgent through rl::evaluate). docs/baselines.md, docs/design/0070. Under
+// `mpirun -np N` each batch's shards are shared out over the ranks (offline::DtTrainer,
+// docs/design/0064): rank 0 alone prints and writes; a checkpoint holds every rank's streams.
 #include "dt_command.hpp"
 
 #include <chrono>
@@ -16,6 +18,7 @@
 #include "../common/bodies.hpp"
 #include "../common/cli.hpp"
 #include "eval_command.hpp"
+#include "job.hpp"
 #include "odm/io/checkpoint.hpp"
 #include "odm/io/progress.hpp"
 #include "odm/io/svg_plot.hpp"
@@ -47,6 +50,7 @@ struct DtSettings {
   long batch = 64, context = 20, width = 128, layers = 3, max_timestep = 1000, warmup = 10000;
   double lr = 1e-4, weight_decay = 1e-4, clip = 0.25, dropout = 0.1, return_scale = 1e-3;
   long log_every = 100, checkpoint_every = 1000;
+  long shards = 1;  // micro-batches with their own streams (mpirun -np N: N unless --shards)
 
   std::string text() const {
     std::ostringstream o;
@@ -56,7 +60,7 @@ struct DtSettings {
       << "\nmax_timestep = " << max_timestep << "\nwarmup = " << warmup << "\nlr = " << lr
       << "\nweight_decay = " << weight_decay << "\nclip = " << clip << "\ndropout = " << dropout
       << "\nreturn_scale = " << return_scale << "\nlog_every = " << log_every
-      << "\ncheckpoint_every = " << checkpoint_every << "\n";
+      << "\ncheckpoint_every = " << checkpoint_every << "\nshards = " << shards << "\n";
     return o.str();
   }
   static DtSettings parse(const std::string& text, const std::string& where) {
@@ -84,6 +88,7 @@ struct DtSettings {
       else if (k == "return_scale") s.return_scale = num();
       else if (k == "log_every") s.log_every = long(num());
       else if (k == "checkpoint_every") s.checkpoint_every = long(num());
+      else if (k == "shards") s.shards = long(num());  // absent in runs from before shards: 1
       else throw io::CheckpointError(where + ": unknown DT setting '" + printable(k, 40) + "'");
     }
     return s;
@@ -96,7 +101,7 @@ struct DtSettings {
   }
   offline::DtTrainerConfig trainer_config() const {
     return {.batch = batch, .lr = lr, .weight_decay = weight_decay, .warmup = warmup, .clip_norm = clip,
-            .return_scale = return_scale, .seed = std::uint64_t(seed)};
+            .return_scale = return_scale, .seed = std::uint64_t(seed), .shards = Index(shards)};
   }
 };
 
@@ -152,7 +157,8 @@ const char* kHelp =
     "Defaults are the DT paper's gym settings (context 20, width 128, 3 layers, 1 head, dropout 0.1,\n"
     "AdamW lr 1e-4 wd 1e-4, warm-up 10k, clip 0.25, batch 64, returns-to-go / 1000, 100k updates).\n"
     "--body names the environment `odm eval` plays (default: the dataset's body name); it must be the\n"
-    "dataset's body.";
+    "dataset's body. --shards N splits each batch into N micro-batches with their own streams; under\n"
+    "mpirun -np N (default N shards) the ranks share them out, the same run as one process with N shards.";
 
 }  // namespace
 
@@ -164,7 +170,11 @@ std::string algo_flag(int argc, char** argv) {
   return "";
 }
 
-int train_dt(int argc, char** argv) {
+int train_dt(int argc, char** argv, dist::Communicator& comm) {
+  const int ranks = comm.size();
+  const bool root = comm.is_root();
+  if (!root && std::freopen("/dev/null", "w", stdout) == nullptr)  // rank 0 alone prints and writes
+    throw IoError("cannot silence rank " + std::to_string(comm.rank()) + "'s output");
   Cli cli(argc, argv, kHelp);
   (void)cli.text("algo", "dt");
   DtSettings s;
@@ -190,6 +200,7 @@ int train_dt(int argc, char** argv) {
   s.return_scale = cli.real("return-scale", s.return_scale, 1e-12, 1e12);
   s.log_every = cli.integer("log-every", s.log_every, 1, 1L << 40);
   s.checkpoint_every = cli.integer("checkpoint-every", s.checkpoint_every, 1, 1L << 40);
+  s.shards = cli.integer("shards", ranks, 1, 4096);
   std::string out = cli.text("out", "");
   if (!cli.finish()) return 0;
   if (threads > 0) kernels::set_num_threads(int(threads));
@@ -201,8 +212,10 @@ int train_dt(int argc, char** argv) {
     resumed = run::RunMetadata::read(resume);
     if (!resumed->has("odm.algo") || resumed->text("odm.algo") != "dt")
       throw std::invalid_argument("--resume: " + resume + " is not a DT checkpoint");
+    refuse_other_rank_count(*resumed, resume, ranks);
     for (const char* f : {"dataset", "body", "seed", "batch", "context", "width", "layers", "max-timestep", "warmup",
-                          "lr", "weight-decay", "clip", "dropout", "return-scale", "log-every", "checkpoint-every"})
+                          "lr", "weight-decay", "clip", "dropout", "return-scale", "log-every", "checkpoint-every",
+                          "shards"})
       if (cli.given(f))
         throw std::invalid_argument(std::string("--") + f + ": --resume continues the run with its own settings "
                                     "(stored in " + resume + "); only --steps may change");
@@ -226,35 +239,32 @@ int train_dt(int argc, char** argv) {
   Model model(s.model_config(data.body));
   std::mt19937_64 init(std::uint64_t(s.seed));
   model.reset(init);
-  offline::DtTrainer<float> trainer(model, data, s.trainer_config());
+  offline::DtTrainer<float> trainer(model, data, s.trainer_config(), comm);
   if (out.empty()) out = "runs/dt-" + body_label(env_name) + "-" + std::filesystem::path(s.dataset).stem().string();
 
-  run::RunDirectory dir(out);
-  for (const auto& f : dir.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+  const RankRunFolder dir(out, root, resumed.has_value(), overwrite);  // rank 0 alone writes
   const std::string ckpt = dir.file("checkpoint.safetensors");
-  if (!resumed && !overwrite)
-    for (const char* f : {"checkpoint.safetensors", "progress.csv"})
-      if (std::filesystem::exists(dir.file(f)))
-        throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
-                         ", replace it with --overwrite, or give another --out");
   run::ProgressLog<Row> log(dir.file("progress.csv"), row_columns());
   if (resumed) {
     io::load_checkpoint<float>(resume, model, trainer.optimizer());
-    auto r = io::StateReader::from_text(resumed->text(run::kRunStateKey), resume + ": " + run::kRunStateKey);
+    const std::string key = run::run_state_key(comm.rank());
+    auto r = io::StateReader::from_text(resumed->text(key), resume + ": " + key);
     trainer.load_state(r);
     r.finish();
-    log.resume(double(trainer.steps_done()));
+    if (root) log.resume(double(trainer.steps_done()));
     std::printf("resumed %s at step %ld: continues exactly\n", resume.c_str(), trainer.steps_done());
-  } else {
+  } else if (root) {
     log.start();
   }
   const std::string settings_text = s.text();
-  io::write_file_atomically(dir.file("settings.txt"), settings_text);
+  if (root) io::write_file_atomically(dir.file("settings.txt"), settings_text);
   const double target = best_return(data);
   const auto& st = data.statistics;
-  auto save = [&](const std::string& path) {
+  auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
     io::StateWriter w;
     trainer.save_state(w);
+    const std::vector<std::string> states = comm.gather(w.text());
+    if (!root) return;
     io::Metadata m;
     m["odm.algo"] = "dt";
     m["odm.body"] = env_name;
@@ -266,7 +276,8 @@ int train_dt(int argc, char** argv) {
     m["odm.dt.best_return"] = io::encode_numbers({target});
     m["odm.seed"] = std::to_string(s.seed);
     m["odm.step"] = std::to_string(trainer.steps_done());
-    m[run::kRunStateKey] = w.text();
+    for (int r = 0; r < ranks; ++r) m[run::run_state_key(r)] = states[std::size_t(r)];
+    if (ranks > 1) m["odm.ranks"] = std::to_string(ranks);
     io::save_checkpoint<float>(path, model, trainer.optimizer(), m);
   };
 
@@ -275,6 +286,9 @@ int train_dt(int argc, char** argv) {
               s.dataset.c_str(), data.body.name.c_str(), long(data.steps()), long(data.statistics.episodes), target,
               env_name.c_str(), s.steps, s.batch, s.context, s.seed, out.c_str());
   std::printf("%ld parameters; kernel threads %d\n", long(nn::count_parameters(model)), kernels::num_threads());
+  if (s.shards > 1)
+    std::printf("data parallel: %ld shards of %ld windows, %d rank(s) x %ld shards, %zu bytes per gradient collective\n",
+                s.shards, s.batch / s.shards, ranks, s.shards / ranks, trainer.allreduce_bytes());
   run::StopSignal stop;
   const long first = trainer.steps_done();
   io::Progress progress(std::max(s.steps - first, 1L), "dt", 1.0, stdout, "updates");
@@ -299,15 +313,18 @@ int train_dt(int argc, char** argv) {
       row.step = done, row.loss /= double(in_row), row.grad_norm /= double(in_row);
       const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       row.samples_per_second = secs > 0 ? double(in_row * s.batch) / secs : 0;
-      log.append(row);
+      if (root) log.append(row);
       progress.update(done - first, {{"loss", row.loss}, {"lr", row.lr}});
       acc = Row{}, in_row = 0, t0 = std::chrono::steady_clock::now();
-      if (done % s.checkpoint_every == 0 || stop.requested() || done >= s.steps) {
-        log.sync();
+      double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all, at a row
+      if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
+      if (done % s.checkpoint_every == 0 || stopping > 0 || done >= s.steps) {
+        if (root) log.sync();
         save(ckpt);
       }
-      if (stop.requested()) break;
+      if (stopping > 0) break;
     }
+    if (!root) return stop.requested() ? 128 + stop.signal() : 0;
     const auto xs = log.column("step"), ys = log.column("action_mse");
     io::SvgPlot plot("DT on " + body_label(env_name) + ", " + std::filesystem::path(s.dataset).filename().string() +
                          " (seed " + std::to_string(s.seed) + ")",
@@ -316,8 +333,10 @@ int train_dt(int argc, char** argv) {
     plot.add("training loss (mean over each row)", xs, ys);
     plot.save(dir.file("training.svg"));
   } catch (const offline::DtNonFiniteError& e) {
-    std::fprintf(stderr, "odm train: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
-                 std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+    const std::string why = std::string("odm train: stopped: ") + e.what() + "\nthe last good checkpoint is " +
+                            (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
+    if (ranks > 1) comm.abort(why);  // the other ranks may wait in a collective: end them all
+    std::fprintf(stderr, "%s\n", why.c_str());
     return 1;
   }
   if (stop.requested()) {

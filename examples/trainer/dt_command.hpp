@@ -6,6 +6,8 @@
 
 #include <string>
 
+#include "odm/dist/communicator.hpp"
+
 namespace odm::examples {
 
 // The value of --algo among a command's arguments ("" when not given): lets `odm train` hand a
@@ -13,7 +15,8 @@ namespace odm::examples {
 std::string algo_flag(int argc, char** argv);
 
 // odm train --algo dt --dataset FILE [--out DIR] [...] (odm train --algo dt --help).
-int train_dt(int argc, char** argv);
+// Under mpirun -np N: data-parallel over comm's ranks, N shards unless --shards (docs/design/0064).
+int train_dt(int argc, char** argv, dist::Communicator& comm);
 
 // Plays a DT checkpoint for `episodes` episodes conditioned on target_return (NaN: the value the
 // checkpoint stores, which is the dataset's best episode return). Prints one line, or one JSON

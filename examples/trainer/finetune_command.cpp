@@ -4,6 +4,9 @@
 // docs/design/0066). The run machinery is odm train's: run directory, progress.csv (its columns
 // plus train/pretrain_loss), episodes.csv, evaluations.csv, learning_curve.svg, checkpoints with
 // the whole run state (exact --resume), the stop signal. docs/finetuning.md.
+// Under `mpirun -np N` (docs/design/0064) each rank steps envs / N copies, PPO averages the
+// gradients over the ranks (shards = ranks unless --shards), rank 0 alone prints, evaluates and
+// writes, and a checkpoint holds every rank's run state.
 #include "finetune_command.hpp"
 
 #include <algorithm>
@@ -19,6 +22,7 @@
 #include "../common/bodies.hpp"
 #include "../common/cli.hpp"
 #include "eval_command.hpp"
+#include "job.hpp"
 #include "odm/io/checkpoint.hpp"
 #include "odm/io/progress.hpp"
 #include "odm/kernels/threads.hpp"
@@ -141,6 +145,10 @@ const std::vector<Key>& keys() {
              "model sizes from scratch (with --from the checkpoint's sizes hold)"),
       whole("steps", [](S& s) -> long& { return s.steps; }, 1, 1L << 40, "environment steps of training (the few-shot budget)"),
       whole("envs", [](S& s) -> long& { return s.envs; }, 1, 4096, "parallel copies (the paper's N actors)"),
+      {"shards", "[1, 4096]", "random streams over equal blocks of the copies (default 1; under mpirun -np N: N); "
+       "one process with N shards is the run mpirun -np N makes",
+       [](S& s, const std::string& v) { s.ppo.shards = int(whole_of("shards", v, 1, 4096)); },
+       [](const S& s) { return std::to_string(s.ppo.shards); }},
       whole("seed", [](S& s) -> long& { return s.seed; }, 0, 1L << 62, "initialisation, actions, environments"),
       whole("checkpoint_every", [](S& s) -> long& { return s.checkpoint_every; }, 1, 1L << 40, "steps between checkpoints"),
       whole("eval_every", [](S& s) -> long& { return s.eval_every; }, 0, 1L << 40,
@@ -192,6 +200,7 @@ FinetuneSettings settings_from_text(const std::string& text, const std::string& 
   FinetuneSettings s = finetune_preset(values["preset"]);
   s.body = values["body"], s.from = values["from"];
   for (const auto& k : keys()) {
+    if (!values.count(k.name) && k.name == "shards") continue;  // a run from before shards: 1
     if (!values.count(k.name)) throw io::CheckpointError(source + ": the stored settings have no '" + k.name + "'");
     k.read(s, values[k.name]);
   }
@@ -381,7 +390,11 @@ bool is_finetune_checkpoint(const std::string& path) {
   return m.has("odm.algo") && m.text("odm.algo") == "finetune";
 }
 
-int finetune(int argc, char** argv) {
+int finetune(int argc, char** argv, dist::Communicator& comm) {
+  const int ranks = comm.size();
+  const bool root = comm.is_root();
+  if (!root && std::freopen("/dev/null", "w", stdout) == nullptr)  // rank 0 alone prints and writes
+    throw IoError("cannot silence rank " + std::to_string(comm.rank()) + "'s output");
   Cli cli(argc, argv, help_text());
   const std::string out_flag = cli.text("out", "");
   const std::string resume = cli.text("resume", "");
@@ -411,6 +424,7 @@ int finetune(int argc, char** argv) {
     resumed = run::RunMetadata::read(resume);
     if (!resumed->has("odm.algo") || resumed->text("odm.algo") != "finetune")
       throw std::invalid_argument("--resume: " + resume + " is not a finetuning checkpoint");
+    refuse_other_rank_count(*resumed, resume, ranks);
     if (!flags.empty() || !preset_flag.empty() || !from_flag.empty() || !body_flag.empty() || !unimal.empty())
       throw std::invalid_argument("--resume continues the run with its own settings (stored in " + resume +
                                   "); drop --preset, --from, --body and the settings");
@@ -422,6 +436,8 @@ int finetune(int argc, char** argv) {
     for (const auto& [k, v] : flags) k->read(s, v);
     if (s.from.empty() && s.freeze == "backbone")
       throw std::invalid_argument("--freeze backbone: a model from scratch has no pretrained backbone to keep (give --from)");
+    const bool shards_given = std::any_of(flags.begin(), flags.end(), [](const auto& f) { return f.first->name == "shards"; });
+    if (ranks > 1 && !shards_given) s.ppo.shards = ranks;  // one shard per rank unless asked otherwise
   }
   s.ppo.preset_name = s.preset;
   s.ppo.validate();
@@ -431,10 +447,14 @@ int finetune(int argc, char** argv) {
   }
   const std::string out = !out_flag.empty() ? out_flag : "runs/finetune-" + body_label(s.body);
   const std::string label = s.preset + (s.from.empty() ? " (wo pretrain)" : " (pretrained)");
+  if (s.envs % ranks != 0)
+    throw std::invalid_argument("--envs " + std::to_string(s.envs) + " does not split over " + std::to_string(ranks) +
+                                " ranks (each rank steps envs / ranks copies)");
 
   return with_body(s.body, [&]<class E>(const Body<E>& b) -> int {
     const rl::PpoConfig& config = s.ppo;
-    NormalizedEnvs<E> envs(b, Index(s.envs), 1, config.gamma, config.normalization_clip);
+    NormalizedEnvs<E> envs(b, Index(s.envs / ranks), 1, config.gamma, config.normalization_clip);
+    if (ranks > 1) envs.obs.set_communicator(&comm), envs.reward.set_communicator(&comm);
     const env::Morphology& mo = envs.raw.morphology();
     Start st;
     if (resumed) {
@@ -459,24 +479,21 @@ int finetune(int argc, char** argv) {
     if (st.obs_stats) envs.obs.load_state(*st.obs_stats);
     if (frozen_stats) envs.obs.set_training(false);
 
-    run::RunDirectory dir(out);  // after the body and the model: bad input fails before files appear
-    for (const auto& f : dir.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
+    // After the body and the model: bad input fails before files appear. Rank 0 alone writes.
+    const RankRunFolder dir(out, root, resumed.has_value(), overwrite);
     const std::string ckpt = dir.file("checkpoint.safetensors");
-    if (!resumed && !overwrite)
-      for (const char* f : {"checkpoint.safetensors", "progress.csv"})
-        if (std::filesystem::exists(dir.file(f)))
-          throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
-                           ", replace it with --overwrite, or give another --out");
 
     auto run = [&](auto& venv) -> int {
-      rl::Ppo ppo(venv, policy, config, std::uint64_t(s.seed));
+      rl::Ppo ppo(venv, policy, config, std::uint64_t(s.seed), comm);
       const std::vector<run::Column<PpoRow>> extra = {
           {"train/pretrain_loss", [](const PpoRow& r) { return r.ppo.auxiliary_loss; }}};
       run::ProgressLog<PpoRow> log(dir.file("progress.csv"), ppo_row_columns(extra));
       run::ProgressLog<EpisodeRow> episodes(dir.file("episodes.csv"), episode_columns("copy"));
       run::ProgressLog<EpisodeRow> evaluations(dir.file("evaluations.csv"), episode_columns("episode"));
       const std::string text = settings_text(s);
-      auto save = [&](const std::string& path) {
+      auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
+        const std::vector<std::string> states = comm.gather(run::save_run_state(ppo, venv));
+        if (!root) return;
         std::ostringstream rng;
         rng << ppo.rng();
         io::Metadata m = {{"odm.algo", "finetune"},
@@ -493,23 +510,27 @@ int finetune(int argc, char** argv) {
                           {"odm.rng", rng.str()}};
         m.merge(run::normaliser_entries("odm.obs_norm", envs.obs.state()));
         m.merge(run::normaliser_entries("odm.reward_norm", envs.reward.state()));
-        if (const std::string state = run::save_run_state(ppo, venv); !state.empty()) m.emplace(run::kRunStateKey, state);
+        for (int r = 0; r < ranks; ++r)
+          if (!states[std::size_t(r)].empty()) m.emplace(run::run_state_key(r), states[std::size_t(r)]);
+        if (ranks > 1) m.emplace("odm.ranks", std::to_string(ranks));
         io::save_checkpoint<float>(path, policy, ppo.optimizer(), m);
       };
       if (resumed) {
         io::load_checkpoint<float>(resume, policy, ppo.optimizer());
         envs.obs.load_state(resumed->normaliser("odm.obs_norm", mo.flat_obs_size()));
         envs.reward.load_state(resumed->normaliser("odm.reward_norm", 1));
-        if (!run::restore_run_state(*resumed, ppo, venv))
+        if (!run::restore_run_state(*resumed, ppo, venv, run::run_state_key(comm.rank())))
           throw io::CheckpointError(resume + ": no run state in it to continue from");
-        log.resume(double(ppo.iteration()));
-        episodes.resume(double(ppo.iteration()));
-        evaluations.resume(double(ppo.iteration()));
+        if (root) {
+          log.resume(double(ppo.iteration()));
+          episodes.resume(double(ppo.iteration()));
+          evaluations.resume(double(ppo.iteration()));
+        }
         std::printf("resumed %s at step %ld: run state restored, continues exactly\n", resume.c_str(), ppo.timesteps());
-      } else {
+      } else if (root) {
         log.start(), episodes.start(), evaluations.start();
       }
-      io::write_file_atomically(dir.file("settings.txt"), text);
+      if (root) io::write_file_atomically(dir.file("settings.txt"), text);
       const long first = ppo.timesteps(), per = s.envs * long(config.steps_per_env);
       const long iterations = s.steps > first ? (s.steps - first + per - 1) / per : 0;
       std::printf("odm finetune: body %s, %ld copies, preset '%s', seed %ld -> %s\n", s.body.c_str(), s.envs,
@@ -520,6 +541,9 @@ int finetune(int argc, char** argv) {
                   long(st.family.extero), long(nn::count_parameters(policy)),
                   long(nn::count_trainable_parameters(policy)), s.freeze.c_str());
       std::printf("start: %s\n", st.origin.c_str());
+      if (ranks > 1)
+        std::printf("data parallel: %d ranks x %ld copies, %d shards, %zu bytes per gradient collective\n", ranks,
+                    s.envs / ranks, config.shards, ppo.allreduce_bytes());
       std::printf("loss: %g L_PPO + %g L_pretrain (eta_i %g, eta_p %g); observations normalised by %s\n",
                   config.loss.ppo_weight, config.loss.auxiliary_weight, s.eta_i, s.eta_p,
                   frozen_stats ? "the pretraining data's statistics (frozen)" : "running statistics");
@@ -541,7 +565,7 @@ int finetune(int argc, char** argv) {
           evaluations.append({iteration, timesteps, long(k), r.returns[k], long(r.lengths[k])});
         return r;
       };
-      if (!resumed && s.eval_episodes > 0) {  // the start: the pretrained (or fresh) model before any update
+      if (root && !resumed && s.eval_episodes > 0) {  // the start: the pretrained (or fresh) model before any update
         const rl::EvaluationResult r = evaluate(0, 0);
         std::printf("evaluation at step 0 (%ld episodes, deterministic): return %.3f +- %.3f, length %.1f\n",
                     s.eval_episodes, r.mean_return, r.std_return, r.mean_length);
@@ -556,18 +580,21 @@ int finetune(int argc, char** argv) {
       try {
         ppo.learn(s.steps, [&](const rl::IterationStats& stats) {
           PpoRow row{stats};
-          for (const auto& e : ppo.finished_episodes())
-            episodes.append({stats.iteration, e.timesteps, long(e.copy), e.episode_return, e.length});
+          if (root)  // every rank's episodes (Ppo gathers them)
+            for (const auto& e : ppo.finished_episodes())
+              episodes.append({stats.iteration, e.timesteps, long(e.copy), e.episode_return, e.length});
           const bool final = stats.total_timesteps >= s.steps;
           if (s.eval_episodes > 0 && (stats.total_timesteps >= next_eval || final)) {
-            last_eval = evaluate(stats.iteration, stats.total_timesteps);
-            row.eval_return = last_eval.mean_return, row.eval_length = last_eval.mean_length;
+            if (root) {  // rank 0 evaluates; nothing of training depends on it
+              last_eval = evaluate(stats.iteration, stats.total_timesteps);
+              row.eval_return = last_eval.mean_return, row.eval_length = last_eval.mean_length;
+            }
             if (s.eval_every > 0) next_eval = (stats.total_timesteps / s.eval_every + 1) * s.eval_every;
           }
           progress.update(stats.total_timesteps - first, {{"ep_rew_mean", stats.ep_rew_mean},
                                                           {"ep_len", stats.ep_len_mean},
                                                           {"eval", row.eval_return}});
-          log.append(row);
+          if (root) log.append(row);
           rollout_seconds += stats.rollout_seconds, update_seconds += stats.update_seconds;
           if (inject_nan > 0 && stats.iteration == inject_nan) {
             auto& p = ppo.optimizer().params()[0];
@@ -576,20 +603,25 @@ int finetune(int argc, char** argv) {
             p.slot->value[0] = std::numeric_limits<float>::quiet_NaN();
           }
           if (stop_after > 0 && stats.iteration == stop_after) run::StopSignal::request(SIGINT);
-          if (stats.total_timesteps >= next_checkpoint || stop.requested()) {
-            log.sync();
+          double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all
+          if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
+          if (stats.total_timesteps >= next_checkpoint || stopping > 0) {
+            if (root) log.sync();
             save(ckpt);
             next_checkpoint = (stats.total_timesteps / s.checkpoint_every + 1) * s.checkpoint_every;
           }
-          return !stop.requested();
+          return stopping == 0;
         });
         save(ckpt);
-        write_learning_curve(log, dir.file("learning_curve.svg"),
+        if (root)
+          write_learning_curve(log, dir.file("learning_curve.svg"),
                              "ODM finetuning on " + body_label(s.body) + ", " + label + " (seed " + std::to_string(s.seed) + ")",
                              s.eval_episodes);
       } catch (const std::exception& e) {  // a fault: the last good checkpoint stays as it was
-        std::fprintf(stderr, "odm finetune: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
-                     std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+        const std::string why = std::string("odm finetune: stopped: ") + e.what() + "\nthe last good checkpoint is " +
+                                (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
+        if (ranks > 1) comm.abort(why);  // the other ranks may wait in a collective: end them all
+        std::fprintf(stderr, "%s\n", why.c_str());
         return 1;
       }
       if (stop.requested()) {

@@ -6,10 +6,13 @@
 
 #include <string>
 
+#include "odm/dist/communicator.hpp"
+
 namespace odm::examples {
 
-// odm finetune --body B [--from PRETRAINED] [--preset tuned|paper] [...] (odm finetune --help).
-int finetune(int argc, char** argv);
+// odm finetune --body B [--from PRETRAINED] [--preset tuned|paper] [...] (odm finetune --help);
+// under mpirun -np N, data-parallel over comm's ranks (docs/design/0064).
+int finetune(int argc, char** argv, dist::Communicator& comm);
 
 // Whether a checkpoint is a finetuning run's (its odm.algo is "finetune").
 bool is_finetune_checkpoint(const std::string& path);

@@ -161,7 +161,7 @@ int train(int argc, char** argv, examples::Job& job) {
   }
   if (cl.flag("algo", "ppo") == "metamorph" ||
       (cl.flags.count("resume") && examples::is_metamorph_checkpoint(cl.flags.at("resume"))))
-    return examples::train_metamorph(argc, argv, ranks);
+    return examples::train_metamorph(argc, argv, comm);
   const std::string body =
       examples::body_name(cl.flag("body", ""), cl.flag("unimal", ""), cl.flag("task", "flat"));
   const std::string algo = cl.flag("algo", "ppo");
@@ -396,7 +396,7 @@ int main(int argc, char** argv) {
                 "usage: odm <command> [--flag value ...]\n"
                 "  train     train with PPO (odm train --help; under mpirun -np N, data-parallel), or --algo metamorph|dt\n"
                 "  pretrain  pretrain an ODM model on pioneers' datasets (odm pretrain --help; under mpirun, data-parallel)\n"
-                "  finetune  train an ODM model online with PPO, pretrained or not (odm finetune --help)\n"
+                "  finetune  train an ODM model online with PPO, pretrained or not (odm finetune --help; under mpirun, data-parallel)\n"
                 "  eval      evaluate a checkpoint or the Random baseline (odm eval --help)\n"
                 "  render    pictures of a checkpoint or Random on a MuJoCo body (odm render --help)\n"
                 "  collect   a pioneer and its D4RL levels of data (odm collect --help)\n"
@@ -407,11 +407,11 @@ int main(int argc, char** argv) {
   try {
     job.emplace(argc, argv);
     // Offline algorithms read their own flags (dt_command.hpp); PPO's settings table the rest.
-    if (command == "train" && examples::algo_flag(argc - 1, argv + 1) == "dt") return examples::train_dt(argc - 1, argv + 1);
+    if (command == "train" && examples::algo_flag(argc - 1, argv + 1) == "dt") return examples::train_dt(argc - 1, argv + 1, job->comm());
     if (command == "train") return train(argc - 1, argv + 1, *job);
     if (command == "eval") return examples::evaluate(argc - 1, argv + 1);
     if (command == "pretrain") return examples::pretrain(argc - 1, argv + 1, job->comm());
-    if (command == "finetune") return examples::finetune(argc - 1, argv + 1);
+    if (command == "finetune") return examples::finetune(argc - 1, argv + 1, job->comm());
     if (command == "render") return examples::render(argc - 1, argv + 1);
     if (command == "collect") return examples::collect(argc - 1, argv + 1);
     if (command == "dataset") return examples::dataset_command(argc - 1, argv + 1);

@@ -9,6 +9,9 @@
 // The run directory holds progress.csv (PPO's columns plus the mean over bodies of each body's
 // last 10 returns), episodes.csv (every finished episode with its body), bodies.csv (index and
 // name), checkpoint.safetensors (exact resume through --resume) and learning_curve.svg.
+// Under `mpirun -np N` (docs/design/0064) each rank steps envs / N of the copies (copy i runs the
+// body it runs in one process), PPO averages the gradients over the ranks, rank 0 gathers every
+// rank's episodes in one process's order and alone writes; a checkpoint holds every rank's state.
 #include "metamorph_command.hpp"
 
 #include <algorithm>
@@ -23,6 +26,7 @@
 #include "../common/settings.hpp"
 #include "../common/unimal_files.hpp"
 #include "command_line.hpp"
+#include "job.hpp"
 #include "odm/env/multi_body_env.hpp"
 #include "odm/env/normalize_observation.hpp"
 #include "odm/env/scale_reward.hpp"
@@ -219,40 +223,74 @@ struct PerBody {
   std::vector<std::vector<double>> recent;
 };
 
+// Every rank's finished episodes at rank 0, in the order one process holding every copy takes
+// them (copy by copy: rank 0's copies, then rank 1's, ...), with global copy indices; elsewhere
+// `episodes` ends empty. Once per iteration, a few rows per rank: text through gather().
+inline void gather_episodes(dist::Communicator& comm, std::vector<env::BodyEpisode>& episodes, Index first_copy,
+                            std::string& text) {
+  text.clear();
+  for (const auto& e : episodes) {
+    char line[96];
+    std::snprintf(line, sizeof line, "%ld %ld %ld %a\n", long(first_copy + e.copy), long(e.body), long(e.length),
+                  e.episode_return);
+    text += line;
+  }
+  const std::vector<std::string> all = comm.gather(text);
+  episodes.clear();
+  for (const auto& t : all) {
+    std::istringstream in(t);
+    for (std::string line; std::getline(in, line);) {
+      env::BodyEpisode e;
+      long copy = 0, body = 0, length = 0;
+      char value[64] = {};
+      if (std::sscanf(line.c_str(), "%ld %ld %ld %63s", &copy, &body, &length, value) != 4)
+        throw IoError("odm train --algo metamorph: a rank's episode row '" + printable(line, 60) + "' is unreadable");
+      e.copy = Index(copy), e.body = Index(body), e.length = Index(length);
+      e.episode_return = std::strtod(value, nullptr);
+      episodes.push_back(e);
+    }
+  }
+}
+
 template <class E>
 int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::BodySpec> specs,
                  TrainSettings s, const std::string& label, const std::string& provenance,
                  const std::optional<run::RunMetadata>& resumed, const std::string& resume,
-                 const std::string& out, bool overwrite) {
+                 const std::string& out, bool overwrite, dist::Communicator& comm) {
   const rl::PpoConfig& config = s.ppo;
+  const int ranks = comm.size();
+  const bool root = comm.is_root();
   if (!config.normalize_observations || !config.normalize_rewards)
     throw std::invalid_argument("--algo metamorph normalises observations (proprioception) and rewards, "
                                 "as MetaMorph does; normalize_observations and normalize_rewards must stay true");
-  Envs<E> envs(setup, std::move(specs), Index(s.envs), int(s.threads), config.gamma, config.normalization_clip);
-  run::RunDirectory run_dir(out);
-  auto file = [&](const char* name) { return (std::filesystem::path(out) / name).string(); };
+  if (s.envs % ranks != 0)
+    throw std::invalid_argument("--envs " + std::to_string(s.envs) + " does not split over " + std::to_string(ranks) +
+                                " ranks (each rank steps envs / ranks copies)");
+  const Index local = Index(s.envs / ranks);
+  Envs<E> envs(setup, std::move(specs), local, int(s.threads), config.gamma, config.normalization_clip);
+  envs.raw.set_first_copy(Index(comm.rank()) * local);
+  if (ranks > 1) envs.obs.set_communicator(&comm), envs.reward.set_communicator(&comm);
+  const RankRunFolder run_dir(out, root, resumed.has_value(), overwrite);  // rank 0 alone writes
+  auto file = [&](const char* name) { return run_dir.file(name); };
   const std::string ckpt = file("checkpoint.safetensors");
-  if (!resumed && !overwrite)
-    for (const char* f : {"checkpoint.safetensors", "progress.csv"})
-      if (std::filesystem::exists(file(f)))
-        throw ValueError(out + " already holds a run (" + f + "); continue it with --resume " + ckpt +
-                         ", replace it with --overwrite, or give another --out");
   Setup stored = setup;  // with the layout's K and m as built, for evaluation on one body alone
   stored.tokens = envs.raw.layout().tokens, stored.slots = envs.raw.layout().slots;
   Policy policy(envs.raw.morphology(), setup.model);
   std::mt19937_64 init{std::uint64_t(s.seed)};
   policy.reset(init);
-  rl::Ppo ppo(envs.reward, policy, config, std::uint64_t(s.seed));
+  rl::Ppo ppo(envs.reward, policy, config, std::uint64_t(s.seed), comm);
   run::ProgressLog<Row> log(file("progress.csv"), row_columns());
   run::ProgressLog<EpisodeRow> episodes(file("episodes.csv"), episode_columns());
   const Index B = envs.raw.bodies();
-  {
+  if (root) {
     std::string names = "body,name\n";
     for (Index b = 0; b < B; ++b) names += std::to_string(b) + "," + body_label(envs.raw.body_name(b)) + "\n";
     io::write_file_atomically(file("bodies.csv"), names);
   }
   PerBody per_body(B);
-  auto save = [&](const std::string& path) {
+  auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
+    const std::vector<std::string> states = comm.gather(run::save_run_state(ppo, envs.reward));
+    if (!root) return;
     std::ostringstream rng;
     rng << ppo.rng();
     io::Metadata meta = {{"odm.body", setup.label},
@@ -268,22 +306,22 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
     meta.merge(stored.entries());
     meta.merge(run::normaliser_entries("odm.obs_norm", envs.obs.state()));
     meta.merge(run::normaliser_entries("odm.reward_norm", envs.reward.state()));
-    const std::string state = run::save_run_state(ppo, envs.reward);
-    if (!state.empty()) meta.emplace(run::kRunStateKey, state);
+    for (int r = 0; r < ranks; ++r)
+      if (!states[std::size_t(r)].empty()) meta.emplace(run::run_state_key(r), states[std::size_t(r)]);
+    if (ranks > 1) meta.emplace("odm.ranks", std::to_string(ranks));
     io::save_checkpoint<float>(path, policy, ppo.optimizer(), meta);
   };
   if (resumed) {
     io::load_checkpoint<float>(resume, policy, ppo.optimizer());
     envs.obs.load_state(resumed->normaliser("odm.obs_norm", envs.raw.layout().proprioception()));
     envs.reward.load_state(resumed->normaliser("odm.reward_norm", 1));
-    if (!run::restore_run_state(*resumed, ppo, envs.reward))
+    if (!run::restore_run_state(*resumed, ppo, envs.reward, run::run_state_key(comm.rank())))
       throw std::invalid_argument("--resume: " + resume + " holds no run state to continue exactly");
-    log.resume(double(ppo.iteration()));
-    episodes.resume(double(ppo.iteration()));
+    if (root) log.resume(double(ppo.iteration())), episodes.resume(double(ppo.iteration()));
     const auto bodies = episodes.column("body"), returns = episodes.column("return");
     for (std::size_t k = 0; k < bodies.size(); ++k) per_body.add(Index(bodies[k]), returns[k]);
     std::printf("resumed %s at step %ld (run state restored: continues exactly)\n", resume.c_str(), ppo.timesteps());
-  } else {
+  } else if (root) {
     log.start();
     episodes.start();
   }
@@ -295,8 +333,11 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
               long(B), setup.label.c_str(), long(envs.raw.layout().tokens), long(envs.raw.layout().features),
               long(envs.raw.layout().slots), long(envs.raw.layout().extero), long(setup.model.width),
               long(setup.model.layers), long(setup.model.ffn), s.envs, label.c_str(), s.seed, out.c_str());
+  if (ranks > 1)
+    std::printf("data parallel: %d ranks x %ld copies, %d shards, %zu bytes per gradient collective\n", ranks,
+                long(local), config.shards, ppo.allreduce_bytes());
   std::printf("%s", provenance.c_str());
-  io::write_file_atomically(file("settings.txt"), provenance);
+  if (root) io::write_file_atomically(file("settings.txt"), provenance);
   std::printf("budget: --steps %ld -> %ld iterations of %ld (%ld copies x %ld steps)%s\n", s.steps, iterations, per,
               s.envs, long(config.steps_per_env), first > 0 ? (", from step " + std::to_string(first)).c_str() : "");
   run::StopSignal stop;
@@ -304,34 +345,41 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
   long next_checkpoint = (first / s.checkpoint_every + 1) * s.checkpoint_every;
   std::vector<env::BodyEpisode> finished;
   finished.reserve(std::size_t(4 * s.envs));
+  std::string mine;  // this rank's episodes as text, for rank 0 (docs/design/0064)
   double rollout_seconds = 0, update_seconds = 0;
   try {
     ppo.learn(s.steps, [&](const rl::IterationStats& st) {
       finished.clear();
       envs.raw.take_episodes(finished);
+      if (ranks > 1) gather_episodes(comm, finished, Index(comm.rank()) * local, mine);
       for (const auto& e : finished) {
         per_body.add(e.body, e.episode_return);
         episodes.append({st.iteration, st.total_timesteps, long(e.copy), long(e.body), e.episode_return, long(e.length)});
       }
       Row row{st};
       std::tie(row.body_mean, row.bodies_seen) = per_body.mean();
-      log.append(row);
+      if (root) log.append(row);
       progress.update(st.total_timesteps - first, {{"ep_rew_mean", st.ep_rew_mean}, {"body_mean", row.body_mean}});
       rollout_seconds += st.rollout_seconds, update_seconds += st.update_seconds;
       if (st.total_timesteps >= next_checkpoint) {
-        log.sync();
+        if (root) log.sync();
         save(ckpt);
         if (s.keep_checkpoints) save(file(("checkpoint-" + std::to_string(st.total_timesteps) + ".safetensors").c_str()));
         next_checkpoint = (st.total_timesteps / s.checkpoint_every + 1) * s.checkpoint_every;
       }
-      return !stop.requested();
+      double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all
+      if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
+      return stopping == 0;
     });
     save(ckpt);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "odm train: stopped: %s\nthe last good checkpoint is %s\n", e.what(),
-                 std::filesystem::exists(ckpt) ? ckpt.c_str() : "(none yet)");
+  } catch (const std::exception& e) {  // a fault: the last good checkpoint stays as it was
+    const std::string why = std::string("odm train: stopped: ") + e.what() + "\nthe last good checkpoint is " +
+                            (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
+    if (ranks > 1) comm.abort(why);  // the other ranks may wait in a collective: end them all
+    std::fprintf(stderr, "%s\n", why.c_str());
     return 1;
   }
+  if (!root) return stop.requested() ? 128 + stop.signal() : 0;
   const auto at = log.column("time/total_timesteps"), ret = log.column("rollout/ep_rew_mean"),
              bm = log.column("rollout/body_mean_return");
   std::vector<double> xs, ys, bx, by;
@@ -360,8 +408,8 @@ bool is_metamorph_checkpoint(const std::string& path) {
   return m.has("odm.algo") && m.text("odm.algo") == "metamorph";
 }
 
-int train_metamorph(int argc, char** argv, int ranks) {
-  if (ranks > 1) throw std::invalid_argument("--algo metamorph runs in one process (no mpirun)");
+int train_metamorph(int argc, char** argv, dist::Communicator& comm) {
+  const int ranks = comm.size();
   const TrainCommandLine cl = parse_train_command_line(argc, argv);
   if (cl.help || cl.flag_switch("help", false)) {
     std::printf("odm train --algo metamorph (--unimal DIR | --unimal FILE | --body NAME) [--steps N] [--envs N]\n"
@@ -384,6 +432,7 @@ int train_metamorph(int argc, char** argv, int ranks) {
     resumed = run::RunMetadata::read(resume);
     if (!resumed->has("odm.algo") || resumed->text("odm.algo") != "metamorph")
       throw std::invalid_argument("--resume: " + resume + " is not a MetaMorph run (--algo metamorph)");
+    refuse_other_rank_count(*resumed, resume, ranks);
     setup = Setup::from(*resumed);
     label = resumed->text("odm.preset");
     TrainSettings saved = settings_from_stored(resumed->text("odm.config"), resume);
@@ -414,6 +463,10 @@ int train_metamorph(int argc, char** argv, int ranks) {
         break;
       }
     settings.values().ppo.preset_name = label;
+    if (ranks > 1 && !cl.given("shards") && settings.values().ppo.shards == 1) {
+      settings.values().ppo.shards = ranks;  // one shard per rank unless asked otherwise
+      settings.set_source("shards", "mpirun -np " + std::to_string(ranks));
+    }
     settings.values().ppo.validate();
   }
   if (cl.flag_switch("list_settings", false)) {
@@ -425,7 +478,7 @@ int train_metamorph(int argc, char** argv, int ranks) {
   const std::string provenance = settings.provenance_text();
   return with_body(setup.bodies.front(), [&]<class E>(const Body<E>&) {
     return run_training<E>(setup, specs_of<E>(setup.bodies), settings.values(), label, provenance, resumed, resume,
-                           out, overwrite);
+                           out, overwrite, comm);
   });
 }
 

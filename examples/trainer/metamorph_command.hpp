@@ -6,10 +6,12 @@
 
 #include <string>
 
+#include "odm/dist/communicator.hpp"
+
 namespace odm::examples {
 
 // odm train --algo metamorph (--unimal DIR | --unimal FILE | --body NAME) [...]
-int train_metamorph(int argc, char** argv, int ranks);
+int train_metamorph(int argc, char** argv, dist::Communicator& comm);
 
 // Whether a checkpoint is a MetaMorph run's (its odm.algo is "metamorph").
 bool is_metamorph_checkpoint(const std::string& path);

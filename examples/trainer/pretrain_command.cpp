@@ -325,8 +325,8 @@ int pretrain(int argc, char** argv, dist::Communicator& comm) {
   }
   std::printf("%ld parameters; kernel threads %d\n", long(nn::count_parameters(model)), kernels::num_threads());
   if (s.shards > 1)
-    std::printf("data parallel: %ld shards of %ld windows, %d rank(s) x %ld shards\n", s.shards, B / s.shards, ranks,
-                s.shards / ranks);
+    std::printf("data parallel: %ld shards of %ld windows, %d rank(s) x %ld shards, %zu bytes per gradient collective\n",
+                s.shards, B / s.shards, ranks, s.shards / ranks, trainer.allreduce_bytes());
 
   auto family_index = [&](const std::string& f) {
     for (std::size_t i = 0; i < data.families.size(); ++i)

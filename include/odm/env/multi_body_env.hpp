@@ -113,6 +113,13 @@ class MultiBodyEnv {
   const std::string& body_name(Index b) const { return bodies_[body_at(b)].name; }
   const Morphology& body_morphology(Index b) const { return bodies_[body_at(b)].morph; }
   Index body_of(Index i) const { return copies_[at(i)].body; }  // the body copy i runs now
+  // This environment's copies are copies [first, first + size()) of a data-parallel job's
+  // (docs/design/0064): copy i's first episode runs body (first + i) mod B, as that copy does in
+  // one process holding every copy. Its seeds come from reset(seed), which the trainer offsets.
+  void set_first_copy(Index first) {
+    if (first < 0) throw ValueError("odm::env::MultiBodyEnv::set_first_copy: " + std::to_string(first) + " < 0");
+    first_copy_ = first;
+  }
   // Environments built so far (the pool); steady state: constant.
   Index environments_built() const {
     Index n = 0;
@@ -388,7 +395,7 @@ class MultiBodyEnv {
   void reset_copy(Index i) {
     Copy& c = copies_[std::size_t(i)];
     c.rng.seed(seed_ + std::uint64_t(i));
-    begin_episode(i, i % Index(bodies_.size()), seed_ + std::uint64_t(i));
+    begin_episode(i, (first_copy_ + i) % Index(bodies_.size()), seed_ + std::uint64_t(i));
     rewards_[i] = 0;
     c.terminated = c.truncated = c.diverged = 0;
   }
@@ -471,6 +478,7 @@ class MultiBodyEnv {
   RowMatrix<double> flat_;
   const RowMatrix<double>* actions_ = nullptr;
   std::uint64_t seed_ = 0;
+  Index first_copy_ = 0;  // set_first_copy
   bool resetting_ = false, ready_ = false, stepped_once_ = false;
 };
 

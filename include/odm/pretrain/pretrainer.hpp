@@ -180,6 +180,8 @@ class Pretrainer {
 
   bool finished() const { return batch_ >= plan_.total_batches(); }
   long batches_done() const { return batch_; }
+  // Bytes each gradient collective carries (0 without shards: nothing is reduced).
+  std::size_t allreduce_bytes() const { return allreduce_ ? allreduce_->bytes() : 0; }
   long samples_done() const { return batch_ * plan_.spec().batch; }
   const Curriculum& curriculum() const { return plan_; }
   Index current_stage() const { return plan_.stage_of(std::min(batch_, plan_.total_batches() - 1)); }
