@@ -18,7 +18,8 @@ add_executable(odm_trainer trainer/main.cpp trainer/pretrain_command.cpp trainer
 set_target_properties(odm_trainer PROPERTIES OUTPUT_NAME odm)
 # Commands that instantiate the same templates compile as one unit (CMake's unity build, grouped):
 # odm train and odm collect share PPO on the MLP over the same vector environments, odm pretrain
-# and odm finetune the ODM model's graphs. Measured with g++ 12 -O2 (user CPU, loaded machine):
+# and odm finetune the ODM model's graphs, MetaMorph and the Decision Transformer the transformer
+# stack and the evaluation path. Measured with g++ 12 -O2 (user CPU, loaded machine):
 # main + collect 166 s apart, 96 s as one unit; pretrain + finetune 150 s apart, 92 s as one
 # (docs/design/0059). -DODM_UNITY_TRAINER=OFF compiles each command alone.
 option(ODM_UNITY_TRAINER "compile the trainer's commands in the groups that share instantiations" ON)
@@ -26,6 +27,7 @@ if(ODM_UNITY_TRAINER)
   set_target_properties(odm_trainer PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
   set_source_files_properties(trainer/main.cpp trainer/collect_command.cpp PROPERTIES UNITY_GROUP ppo_mlp)
   set_source_files_properties(trainer/pretrain_command.cpp trainer/finetune_command.cpp PROPERTIES UNITY_GROUP odm_model)
+  set_source_files_properties(trainer/metamorph_command.cpp trainer/dt_command.cpp PROPERTIES UNITY_GROUP transformers)
 endif()
 target_link_libraries(odm_trainer PRIVATE odm::odm odm_warnings Threads::Threads)
 # odm pretrain reads dataset files through odm::hdf5 when it is built.

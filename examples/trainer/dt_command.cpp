@@ -137,16 +137,16 @@ void check_same_body(const env::Morphology& env_body, const std::string& data_bo
                                 std::to_string(env_body.flat_action_size()) + ") is another body");
 }
 
-struct Row {
+struct DtRow {
   long step = 0;
   double lr = 0, loss = 0, grad_norm = 0, samples_per_second = 0;
 };
-std::vector<run::Column<Row>> row_columns() {
-  return {{"step", [](const Row& r) { return double(r.step); }, run::integer},
-          {"lr", [](const Row& r) { return r.lr; }},
-          {"action_mse", [](const Row& r) { return r.loss; }},
-          {"grad_norm", [](const Row& r) { return r.grad_norm; }},
-          {"samples_per_second", [](const Row& r) { return r.samples_per_second; }}};
+std::vector<run::Column<DtRow>> dt_row_columns() {
+  return {{"step", [](const DtRow& r) { return double(r.step); }, run::integer},
+          {"lr", [](const DtRow& r) { return r.lr; }},
+          {"action_mse", [](const DtRow& r) { return r.loss; }},
+          {"grad_norm", [](const DtRow& r) { return r.grad_norm; }},
+          {"samples_per_second", [](const DtRow& r) { return r.samples_per_second; }}};
 }
 
 const char* kHelp =
@@ -244,7 +244,7 @@ int train_dt(int argc, char** argv, dist::Communicator& comm) {
 
   const RankRunFolder dir(out, root, resumed.has_value(), overwrite);  // rank 0 alone writes
   const std::string ckpt = dir.file("checkpoint.safetensors");
-  run::ProgressLog<Row> log(dir.file("progress.csv"), row_columns());
+  run::ProgressLog<DtRow> log(dir.file("progress.csv"), dt_row_columns());
   if (resumed) {
     io::load_checkpoint<float>(resume, model, trainer.optimizer());
     const std::string key = run::run_state_key(comm.rank());
@@ -292,7 +292,7 @@ int train_dt(int argc, char** argv, dist::Communicator& comm) {
   run::StopSignal stop;
   const long first = trainer.steps_done();
   io::Progress progress(std::max(s.steps - first, 1L), "dt", 1.0, stdout, "updates");
-  Row acc;
+  DtRow acc;
   long in_row = 0;
   auto t0 = std::chrono::steady_clock::now();
   try {
@@ -309,13 +309,13 @@ int train_dt(int argc, char** argv, dist::Communicator& comm) {
       ++in_row;
       const long done = trainer.steps_done();
       if (done % s.log_every != 0 && done < s.steps) continue;
-      Row row = acc;
+      DtRow row = acc;
       row.step = done, row.loss /= double(in_row), row.grad_norm /= double(in_row);
       const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       row.samples_per_second = secs > 0 ? double(in_row * s.batch) / secs : 0;
       if (root) log.append(row);
       progress.update(done - first, {{"loss", row.loss}, {"lr", row.lr}});
-      acc = Row{}, in_row = 0, t0 = std::chrono::steady_clock::now();
+      acc = DtRow{}, in_row = 0, t0 = std::chrono::steady_clock::now();
       double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all, at a row
       if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
       if (done % s.checkpoint_every == 0 || stopping > 0 || done >= s.steps) {

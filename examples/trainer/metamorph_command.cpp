@@ -46,7 +46,7 @@
 namespace odm::examples {
 namespace {
 
-using Policy = rl::MetamorphActorCritic<float>;
+using MetamorphPolicy = rl::MetamorphActorCritic<float>;
 constexpr Index kUnimalTokens = 12;  // MetaMorph's MAX_LIMBS for its Unimal bodies
 constexpr std::size_t kRecent = 10;  // episodes per body in the per-body mean
 
@@ -174,17 +174,17 @@ struct Envs {
   Reward reward;
 };
 
-struct Row {
+struct MetamorphRow {
   rl::IterationStats ppo;
   double body_mean = std::numeric_limits<double>::quiet_NaN();
   double bodies_seen = 0;
 };
-std::vector<run::Column<Row>> row_columns() {
-  std::vector<run::Column<Row>> columns;
+std::vector<run::Column<MetamorphRow>> metamorph_row_columns() {
+  std::vector<run::Column<MetamorphRow>> columns;
   for (const auto& c : rl::ppo_columns())
-    columns.push_back({c.name, [f = c.value](const Row& r) { return f(r.ppo); }, c.kind});
-  columns.push_back({"rollout/body_mean_return", [](const Row& r) { return r.body_mean; }});
-  columns.push_back({"rollout/bodies_seen", [](const Row& r) { return r.bodies_seen; }, run::integer});
+    columns.push_back({c.name, [f = c.value](const MetamorphRow& r) { return f(r.ppo); }, c.kind});
+  columns.push_back({"rollout/body_mean_return", [](const MetamorphRow& r) { return r.body_mean; }});
+  columns.push_back({"rollout/bodies_seen", [](const MetamorphRow& r) { return r.bodies_seen; }, run::integer});
   return columns;
 }
 struct EpisodeRow {
@@ -275,11 +275,11 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
   const std::string ckpt = file("checkpoint.safetensors");
   Setup stored = setup;  // with the layout's K and m as built, for evaluation on one body alone
   stored.tokens = envs.raw.layout().tokens, stored.slots = envs.raw.layout().slots;
-  Policy policy(envs.raw.morphology(), setup.model);
+  MetamorphPolicy policy(envs.raw.morphology(), setup.model);
   std::mt19937_64 init{std::uint64_t(s.seed)};
   policy.reset(init);
   rl::Ppo ppo(envs.reward, policy, config, std::uint64_t(s.seed), comm);
-  run::ProgressLog<Row> log(file("progress.csv"), row_columns());
+  run::ProgressLog<MetamorphRow> log(file("progress.csv"), metamorph_row_columns());
   run::ProgressLog<EpisodeRow> episodes(file("episodes.csv"), episode_columns());
   const Index B = envs.raw.bodies();
   if (root) {
@@ -356,7 +356,7 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
         per_body.add(e.body, e.episode_return);
         episodes.append({st.iteration, st.total_timesteps, long(e.copy), long(e.body), e.episode_return, long(e.length)});
       }
-      Row row{st};
+      MetamorphRow row{st};
       std::tie(row.body_mean, row.bodies_seen) = per_body.mean();
       if (root) log.append(row);
       progress.update(st.total_timesteps - first, {{"ep_rew_mean", st.ep_rew_mean}, {"body_mean", row.body_mean}});
@@ -504,9 +504,9 @@ int evaluate_metamorph(const std::string& checkpoint, const std::string& body, l
                                                            venv.layout().proprioception());
       norm.load_state(meta.normaliser("odm.obs_norm", venv.layout().proprioception()));
       norm.set_training(false);
-      Policy policy(venv.morphology(), setup.model);
+      MetamorphPolicy policy(venv.morphology(), setup.model);
       io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
-      rl::GaussianActor<Policy> actor(policy, Index(copies));
+      rl::GaussianActor<MetamorphPolicy> actor(policy, Index(copies));
       const rl::EvaluationResult r = rl::evaluate(norm, actor, episodes, std::uint64_t(seed), !stochastic);
       sum += r.mean_return;
       if (json)
