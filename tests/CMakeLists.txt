@@ -636,3 +636,14 @@ target_link_libraries(dt_golden_dump PRIVATE odm::odm odm_warnings)
 add_test(NAME torch.dt_golden
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/torch/check_dt_golden.sh $<TARGET_FILE:dt_golden_dump>)
 set_tests_properties(torch.dt_golden PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+
+# The longest script tests start first: on a fresh clone ctest has no timing record and runs in
+# test order, which left these (the last added) running alone at the end of a -j2 run. COST
+# orders them ahead of the short ones, which then fill the other core.
+foreach(t faults.odm_trainer trainer.pretrain_end_to_end example.odm_collect_and_resume
+    trainer.finetune_end_to_end example.odm_resume_is_exact_ant example.odm_interrupt_and_resume_hopper
+    example.odm_interrupt_and_resume consumer.find_package_and_add_subdirectory)
+  if(TEST ${t})
+    set_tests_properties(${t} PROPERTIES COST 100)
+  endif()
+endforeach()
