@@ -61,11 +61,12 @@ run() {  # run NAME ARGS...: one pretraining run, timed, resumable after an inte
   fi
 }
 for s in $seeds; do run "default-seed$s" --seed "$s"; done
-run paper-seed0 --preset paper --seed 0
 run no-curriculum-seed0 --no-curriculum --seed 0
 run no-prompt-seed0 --no-prompt --seed 0
 run no-prediction-seed0 --no-prediction --seed 0
 run step-tokens-seed0 --layout step_tokens --seed 0
+# The paper preset last: its model is some 10x slower per sample than the default's.
+run paper-seed0 --preset paper --seed 0
 
 # Wo finetune: every run's final model on every body, 100 deterministic episodes; Random beside it.
 summary="$out/summary.md"
