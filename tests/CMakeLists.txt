@@ -525,7 +525,14 @@ if(TARGET odm_trainer AND TARGET odm_hdf5)
       COMMAND odm_trainer collect --body hopper --steps 8192 --level-steps 2000 --snapshot-every 4096
         --snapshot-episodes 2 --overwrite --out ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_hopper_out)
     set_tests_properties(example.odm_collect_hopper_tiny PROPERTIES
-      PASS_REGULAR_EXPRESSION "\\| medium-replay \\| 4096 \\| [0-9]+ \\|.*\\| medium-expert \\| 4000 \\|" TIMEOUT 120)
+      PASS_REGULAR_EXPRESSION "\\| medium-replay \\| 4096 \\| [0-9]+ \\|.*\\| medium-expert \\| 4000 \\|" TIMEOUT 120
+      FIXTURES_SETUP odm_collect_hopper)
+    # Its physics states, read with h5py: every row's observation is its state's (skips without h5py).
+    add_test(NAME example.odm_collect_hopper_states
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/trainer/collect_states.py
+        ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_hopper_out)
+    set_tests_properties(example.odm_collect_hopper_states PROPERTIES
+      FIXTURES_REQUIRED odm_collect_hopper PASS_REGULAR_EXPRESSION "collect states: ok" SKIP_RETURN_CODE 77)
   endif()
 endif()
 

@@ -164,6 +164,14 @@ class DatasetFileFuzz : public ::testing::TestWithParam<int> {};
 
 // odm's own files (1.10 format: checksummed metadata, Fletcher-32 on every array).
 TEST_P(DatasetFileFuzz, OurFilesMutatedAreRefusedOrReadWhole) {
+  // The seeds hold every key odm writes, the physics states and their widths included.
+  ASSERT_GT(subject().qpos.cols(), 0);
+  {
+    const Bytes b = written(false);
+    const std::string text(b.begin(), b.end());
+    ASSERT_NE(text.find("nq"), std::string::npos);
+    ASSERT_NE(text.find("qvel"), std::string::npos);
+  }
   const auto [refused, read] =
       fuzz({{"d4rl", written(false), false}, {"minari", written(true), true}}, std::uint64_t(GetParam()), 1500, true);
   std::printf("seed %d: %d mutations refused, %d read whole (bytes HDF5 does not use, or text)\n", GetParam(),

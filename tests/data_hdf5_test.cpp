@@ -236,6 +236,48 @@ TEST(D4rlFile, RefusesBadFilesByKeyAndRow) {
   EXPECT_ERROR(read_d4rl(bad_body), "the body in 'metadata/odm/body' is inconsistent");
 }
 
+// The physics states' widths are stored (infos/nq, infos/nv) and checked against the columns, in
+// both layouts; a file saying it has states but holding none is refused too.
+TEST(D4rlFile, RefusesPhysicsStatesOfTheWrongWidth) {
+  const Dataset d = make_dataset(reacher_body(3, true), 120, 17, 4);
+  const auto path = temp("infos.hdf5");
+  write_d4rl(path, d);
+  {
+    h5::File f = h5::File::open(path);
+    EXPECT_EQ(detail::get_int(f, f.id.get(), d4rl_metadata, "infos/nq"), 4);
+    EXPECT_EQ(detail::get_int(f, f.id.get(), d4rl_metadata, "infos/nv"), 3);
+  }
+  auto narrow = damaged("narrow_qpos.hdf5", false, [](auto& f, hid_t root, const Dataset& x) {
+    RowMatrix<float> q = x.qpos.leftCols(3);
+    replace_real(f, root, "infos/qpos", {120, 3}, as_double(q));
+  });
+  EXPECT_ERROR(read_d4rl(narrow), "narrow_qpos.hdf5: 'infos/qpos' has 3 columns, 'metadata/odm/infos/nq' says 4");
+  auto no_qvel = damaged("no_qvel.hdf5", false, [](auto&, hid_t root, auto&) {
+    ASSERT_GE(H5Ldelete(root, "infos/qvel", H5P_DEFAULT), 0);
+  });
+  EXPECT_ERROR(read_d4rl(no_qvel), "'metadata/odm/infos/nv' is 3 but the file has no 'infos/qvel'");
+  // Without the sizes (D4RL's own files), the widths are taken as they are.
+  auto plain = damaged("no_sizes.hdf5", false, [](auto&, hid_t root, auto&) {
+    ASSERT_GE(H5Ldelete(root, "metadata/odm/infos/nq", H5P_DEFAULT), 0);
+    ASSERT_GE(H5Ldelete(root, "metadata/odm/infos/nv", H5P_DEFAULT), 0);
+  });
+  EXPECT_EQ(read_d4rl(plain).qpos.cols(), 4);
+  // Without states, no sizes are written.
+  Dataset bare = make_dataset(reacher_body(3, true), 120, 17, 4, /*with_infos=*/false);
+  write_d4rl(path, bare);
+  {
+    h5::File f = h5::File::open(path);
+    EXPECT_FALSE(h5::exists(f.id.get(), "metadata/odm/infos"));
+  }
+  EXPECT_EQ(read_d4rl(path).qpos.rows(), 0);
+  auto minari = damaged("narrow_minari.hdf5", true, [](auto& f, hid_t root, auto&) {
+    ASSERT_GE(H5Adelete(root, "odm.infos.nv"), 0);
+    const std::int64_t wrong = 5;
+    h5::write_integer(f, root, h5::Node::attribute, "odm.infos.nv", {}, &wrong);
+  });
+  EXPECT_ERROR(read_minari(minari), "'infos/qvel' has 3 columns, 'odm.infos.nv' says 5");
+}
+
 TEST(MinariFile, RefusesBadEpisodesByName) {
   auto early = damaged("early.hdf5", true, [](auto& f, hid_t root, auto&) {
     h5::Handle g(H5Gopen2(root, "episode_1", H5P_DEFAULT), H5Gclose);

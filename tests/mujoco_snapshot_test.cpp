@@ -2,6 +2,9 @@
 // loaded environment continues bit for bit, for every Gymnasium body (Euler and RK4, contacts,
 // contact forces in the observation and reward) and a Unimal body (its start height lives in the
 // task); so does a VectorEnv of copies. Another body's snapshot is refused by name.
+// Physics states (odm/env/physics_state.hpp, D4RL's infos/qpos and qvel): a fresh copy set to a
+// state recorded as datasets store it (float32, the collector's own function) gives the recorded
+// observation back.
 #include <gtest/gtest.h>
 
 #include "support/error_of.hpp"
@@ -10,9 +13,11 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
+#include "odm/env/physics_state.hpp"
 #include "odm/env/vector_env.hpp"
 #include "odm_mujoco/bodies.hpp"
 #include "odm_mujoco/unimal.hpp"
@@ -148,6 +153,96 @@ TEST(MujocoSnapshot, AnotherBodyIsRefusedByName) {
   }
   MujocoEnv fresh = make_gym_env("hopper");
   EXPECT_THROW(fresh.save_snapshot(w), UsageError);  // not inside an episode
+}
+
+// Rows as odm collect stores them: each copy's observation before a step, in float32, and the
+// physics state it was made in; `steps` steps of 2 copies, episodes restarting inside.
+struct Recorded {
+  std::vector<std::vector<float>> obs, qpos, qvel;
+};
+Recorded record(const std::function<MujocoEnv(Index)>& make, int steps) {
+  env::VectorEnv<MujocoEnv> v(make, 2, 1);
+  static_assert(env::VectorWithPhysicsState<env::VectorEnv<MujocoEnv>>);
+  const env::PhysicsSize ps = env::physics_size_of(v);
+  std::vector<double> scratch(std::size_t(ps.positions + ps.velocities));
+  RowMatrix<double> act(2, v.morphology().flat_action_size());
+  Recorded r;
+  v.reset(11);
+  for (int t = 0; t < steps; ++t) {
+    for (Index c = 0; c < 2; ++c) {
+      const auto& o = v.flat_observations();
+      r.obs.emplace_back(o.cols());
+      for (Index j = 0; j < o.cols(); ++j) r.obs.back()[std::size_t(j)] = float(o(c, j));
+      r.qpos.emplace_back(std::size_t(ps.positions));
+      r.qvel.emplace_back(std::size_t(ps.velocities));
+      env::physics_state_as_float(v, c, scratch, r.qpos.back().data(), r.qvel.back().data());
+    }
+    for (Index i = 0; i < act.size(); ++i) act.data()[i] = 0.9 * std::sin(0.37 * t + 1.3 * double(i));
+    v.step(act);
+  }
+  return r;
+}
+
+// hopper, halfcheetah, walker2d and swimmer observe qpos and qvel alone: every row's observation
+// comes back exactly from its stored float32 state (hopper and walker2d fall: episodes restart).
+TEST(MujocoPhysicsState, StoredStateGivesTheStoredObservationBack) {
+  for (const char* name : {"hopper", "halfcheetah", "walker2d", "swimmer"}) {
+    SCOPED_TRACE(name);
+    const Recorded r = record(gym_env_factory(name), 400);
+    MujocoEnv e = make_gym_env(name);
+    e.reset(5);
+    for (std::size_t row = 0; row < r.obs.size(); ++row) {
+      const std::vector<double> q(r.qpos[row].begin(), r.qpos[row].end()), v(r.qvel[row].begin(), r.qvel[row].end());
+      const env::Observation& o = e.set_physics_state(q, v);
+      std::vector<float> got(std::size_t(o.flat.size()));
+      for (Index j = 0; j < o.flat.size(); ++j) got[std::size_t(j)] = float(o.flat[j]);
+      ASSERT_EQ(got, r.obs[row]) << "row " << row;
+    }
+  }
+}
+
+// Every body, a Unimal one included (not the ragdoll, below): at an episode's start (where the observation follows
+// mj_forward, not mj_step) the state read from a copy sets another copy to the same observation,
+// bit for bit. Elsewhere bodies that observe body positions differ by the last substep's motion
+// (mujoco_env.hpp), as Gym's set_state does.
+TEST(MujocoPhysicsState, ResetStateSetsTheSameObservationOnEveryBody) {
+  std::vector<std::pair<std::string, std::function<MujocoEnv()>>> bodies;
+  for (const char* name : gym_task_names())  // not the ragdoll: its observation holds the
+    if (std::string(name) != "ragdoll")     // target and limb strengths, task state beside qpos, qvel
+      bodies.emplace_back(name, [name] { return make_gym_env(name); });
+  const std::filesystem::path file = std::filesystem::path(ODM_DATA_DIR) /
+                                     "unimal-100/xml/floor-1409-0-12-01-12-30-07.xml";
+  if (std::filesystem::exists(file)) bodies.emplace_back("unimal", [file] { return make_unimal_env(file); });
+  for (auto& [name, make] : bodies) {
+    SCOPED_TRACE(name);
+    MujocoEnv a = make(), b = make();
+    const env::Observation& first = a.reset(21);
+    const std::vector<double> want(first.flat.data(), first.flat.data() + first.flat.size());
+    const env::PhysicsSize ps = a.physics_size();
+    std::vector<double> q(std::size_t(ps.positions)), v(std::size_t(ps.velocities));
+    a.physics_state(q, v);
+    b.reset(3);  // another state first (a reset: ctrl and the solver's warm start as a's, which
+                 // ant's and humanoid's contact forces depend on besides qpos and qvel)
+    const env::Observation& o = b.set_physics_state(q, v);
+    EXPECT_TRUE(bit_equal(std::vector<double>(o.flat.data(), o.flat.data() + o.flat.size()), want));
+  }
+}
+
+TEST(MujocoPhysicsState, BadStatesAreRefusedByName) {
+  MujocoEnv e = make_gym_env("hopper");
+  std::vector<double> q(6, 0.0), v(6, 0.0), short_q(5, 0.0);
+  EXPECT_EQ(test::error_of<UsageError>([&] { e.set_physics_state(q, v); }),
+            "odm::mujoco::MujocoEnv 'hopper': set_physics_state: call reset(seed) first");
+  e.reset(0);
+  EXPECT_EQ(test::error_of<ShapeError>([&] { e.set_physics_state(short_q, v); }),
+            "odm::mujoco::MujocoEnv 'hopper': set_physics_state: qpos has 5 entries and qvel 6, the model has "
+            "nq = 6, nv = 6");
+  v[2] = std::nan("");
+  EXPECT_EQ(test::error_of<ValueError>([&] { e.set_physics_state(q, v); }),
+            "odm::mujoco::MujocoEnv 'hopper': set_physics_state: qvel[2] is nan (must be finite, at most mjMAXVAL)");
+  v[2] = 0;
+  q[1] = 1.25;
+  EXPECT_DOUBLE_EQ(e.set_physics_state(q, v).flat[0], 1.25);  // hopper observes qpos[1:]
 }
 
 }  // namespace

@@ -36,6 +36,7 @@
 #include "command_line.hpp"
 #include "odm/data/d4rl_file.hpp"
 #include "odm/data/minari_file.hpp"
+#include "odm/env/physics_state.hpp"
 #include "odm/io/checkpoint.hpp"
 #include "odm/io/durable_file.hpp"
 #include "odm/io/progress.hpp"
@@ -123,17 +124,21 @@ std::string read_text(const std::string& path) {
 
 // ---- the raw rollouts (medium-replay's rows), one file per iteration ----
 
-constexpr char kRolloutMagic[8] = {'o', 'd', 'm', 'r', 'o', 'l', 'l', '1'};
+// Version 2 holds the physics states (nq, nv columns; 0 for a body without them).
+constexpr char kRolloutMagic[8] = {'o', 'd', 'm', 'r', 'o', 'l', 'l', '2'};
+constexpr std::size_t kRolloutHead = 8 + 6 * 8;
 
 template <class Rollout>
 void write_rollout(const std::string& path, const Rollout& r) {
-  const std::int64_t head[4] = {r.copies, r.steps, r.observations.cols(), r.actions.cols()};
+  const std::int64_t head[6] = {r.copies, r.steps, r.observations.cols(), r.actions.cols(), r.qpos.cols(),
+                                r.qvel.cols()};
   auto bytes = [](const auto* p, std::size_t n) { return std::string_view(reinterpret_cast<const char*>(p), n); };
   const std::string_view pieces[] = {
       bytes(kRolloutMagic, 8), bytes(head, sizeof head),
       bytes(r.observations.data(), std::size_t(r.observations.size()) * 4),
       bytes(r.actions.data(), std::size_t(r.actions.size()) * 4),
       bytes(r.next_observations.data(), std::size_t(r.next_observations.size()) * 4),
+      bytes(r.qpos.data(), std::size_t(r.qpos.size()) * 4), bytes(r.qvel.data(), std::size_t(r.qvel.size()) * 4),
       bytes(r.rewards.data(), r.rewards.size() * 4), bytes(r.terminals.data(), r.terminals.size()),
       bytes(r.timeouts.data(), r.timeouts.size())};
   io::write_file_atomically(path, pieces);
@@ -145,15 +150,16 @@ void read_rollout_into(const std::string& path, Index copies, Index steps, data:
                        std::vector<Index>& at) {
   const std::string s = read_text(path);
   const Index ns = d.observations.cols(), na = d.actions.cols(), rows = copies * steps;
-  const std::size_t want = 8 + 32 + std::size_t(rows) * std::size_t(4 * (2 * ns + na + 1) + 2);
-  std::int64_t head[4] = {};
-  if (s.size() >= 40) std::memcpy(head, s.data() + 8, sizeof head);
+  const Index nq = d.qpos.cols(), nv = d.qvel.cols();
+  const std::size_t want = kRolloutHead + std::size_t(rows) * std::size_t(4 * (2 * ns + na + nq + nv + 1) + 2);
+  std::int64_t head[6] = {};
+  if (s.size() >= kRolloutHead) std::memcpy(head, s.data() + 8, sizeof head);
   if (s.size() != want || std::memcmp(s.data(), kRolloutMagic, 8) != 0 || head[0] != copies ||
-      head[1] != steps || head[2] != ns || head[3] != na)
+      head[1] != steps || head[2] != ns || head[3] != na || head[4] != nq || head[5] != nv)
     throw ValueError(path + ": not a rollout of " + std::to_string(copies) + " copies x " +
                      std::to_string(steps) + " steps for this body (" + std::to_string(s.size()) +
                      " bytes, expected " + std::to_string(want) + "); remove the collection and start again");
-  const char* p = s.data() + 40;
+  const char* p = s.data() + kRolloutHead;
   auto block = [&](std::size_t width_bytes) {
     const char* b = p;
     p += std::size_t(rows) * width_bytes;
@@ -162,6 +168,8 @@ void read_rollout_into(const std::string& path, Index copies, Index steps, data:
   const char* obs = block(std::size_t(ns) * 4);
   const char* act = block(std::size_t(na) * 4);
   const char* next = block(std::size_t(ns) * 4);
+  const char* qpos = block(std::size_t(nq) * 4);
+  const char* qvel = block(std::size_t(nv) * 4);
   const char* rew = block(4);
   const char* term = block(1);
   const char* trunc = block(1);
@@ -171,6 +179,8 @@ void read_rollout_into(const std::string& path, Index copies, Index steps, data:
       std::memcpy(d.observations.row(Index(dst)).data(), obs + src * std::size_t(ns) * 4, std::size_t(ns) * 4);
       std::memcpy(d.actions.row(Index(dst)).data(), act + src * std::size_t(na) * 4, std::size_t(na) * 4);
       std::memcpy(d.next_observations.row(Index(dst)).data(), next + src * std::size_t(ns) * 4, std::size_t(ns) * 4);
+      if (nq > 0) std::memcpy(d.qpos.row(Index(dst)).data(), qpos + src * std::size_t(nq) * 4, std::size_t(nq) * 4);
+      if (nv > 0) std::memcpy(d.qvel.row(Index(dst)).data(), qvel + src * std::size_t(nv) * 4, std::size_t(nv) * 4);
       std::memcpy(&d.rewards[Index(dst)], rew + src * 4, 4);
       d.terminals[dst] = std::uint8_t(term[src]);
       d.timeouts[dst] = std::uint8_t(trunc[src]);
@@ -184,8 +194,11 @@ void end_streams(data::Dataset& d, const std::vector<Index>& ends) {
     if (e > 0 && !d.episode_ends_at(e - 1)) d.timeouts[std::size_t(e - 1)] = 1;
 }
 
-data::Dataset empty_dataset(const env::Morphology& body, Index rows) {
+// Rows of zeros; physics states of the given widths (none when both are 0).
+data::Dataset empty_dataset(const env::Morphology& body, Index rows, env::PhysicsSize ps) {
   data::Dataset d;
+  if (ps.positions > 0) d.qpos.setZero(rows, ps.positions);
+  if (ps.velocities > 0) d.qvel.setZero(rows, ps.velocities);
   d.body = body;
   d.observations.setZero(rows, body.flat_obs_size());
   d.next_observations.setZero(rows, body.flat_obs_size());
@@ -478,7 +491,9 @@ class Collection {
     load_snapshot(step, policy, norm);
     rl::GaussianActor<CollectPolicy> actor(policy, copies);
     const Index N = p_.level_steps;
-    data::Dataset d = empty_dataset(raw.morphology(), N);
+    const env::PhysicsSize ps = env::physics_size_of(raw);
+    data::Dataset d = empty_dataset(raw.morphology(), N, ps);
+    std::vector<double> scratch(std::size_t(ps.positions + ps.velocities));
     std::vector<Index> at(static_cast<std::size_t>(copies)), end(static_cast<std::size_t>(copies));
     for (Index c = 0, offset = 0; c < copies; ++c) {
       at[std::size_t(c)] = offset;
@@ -499,6 +514,10 @@ class Collection {
                 actions);
       rl::clip_to_bounds(raw.morphology(), actions);
       before = raw.flat_observations();  // same size: no allocation
+      if constexpr (env::VectorWithPhysicsState<env::VectorEnv<E>>)  // the states `before` was made in
+        for (Index c = 0; c < copies; ++c)
+          if (const Index row = at[std::size_t(c)]; row < end[std::size_t(c)])
+            env::physics_state_as_float(raw, c, scratch, d.qpos.row(row).data(), d.qvel.row(row).data());
       norm.step(actions);
       for (Index c = 0; c < copies; ++c) {
         Index& row = at[std::size_t(c)];
@@ -525,7 +544,7 @@ class Collection {
   // Every rollout the pioneer saw up to (and with) iteration m, each copy's in order.
   data::Dataset replay(long m, const Evaluated& medium) {
     const Index copies = s_.envs, T = config_.steps_per_env;
-    data::Dataset d = empty_dataset(raw_.morphology(), copies * T * Index(m));
+    data::Dataset d = empty_dataset(raw_.morphology(), copies * T * Index(m), env::physics_size_of(raw_));
     std::vector<Index> at(static_cast<std::size_t>(copies)), end(static_cast<std::size_t>(copies));
     for (Index c = 0; c < copies; ++c) at[std::size_t(c)] = c * T * Index(m), end[std::size_t(c)] = (c + 1) * T * Index(m);
     io::Progress progress(m, "level medium-replay", 1.0);
@@ -544,7 +563,11 @@ class Collection {
   // D4RL's medium-expert: medium's rows, then expert's.
   data::Dataset concatenate() {
     const data::Dataset a = data::read_d4rl(dir_.file("medium.hdf5")), b = data::read_d4rl(dir_.file("expert.hdf5"));
-    data::Dataset d = empty_dataset(a.body, a.steps() + b.steps());
+    if (a.qpos.cols() != b.qpos.cols() || a.qvel.cols() != b.qvel.cols())  // written by two versions of odm
+      throw ValueError(dir_.file("medium.hdf5") + " holds physics states of widths " + std::to_string(a.qpos.cols()) +
+                       ", " + std::to_string(a.qvel.cols()) + " and expert.hdf5 of " + std::to_string(b.qpos.cols()) +
+                       ", " + std::to_string(b.qvel.cols()) + "; remove both to collect them again");
+    data::Dataset d = empty_dataset(a.body, a.steps() + b.steps(), {a.qpos.cols(), a.qvel.cols()});
     auto put = [&](const data::Dataset& x, Index at) {
       d.observations.middleRows(at, x.steps()) = x.observations;
       d.actions.middleRows(at, x.steps()) = x.actions;
@@ -552,6 +575,8 @@ class Collection {
       d.rewards.segment(at, x.steps()) = x.rewards;
       std::copy(x.terminals.begin(), x.terminals.end(), d.terminals.begin() + at);
       std::copy(x.timeouts.begin(), x.timeouts.end(), d.timeouts.begin() + at);
+      if (d.qpos.rows() > 0) d.qpos.middleRows(at, x.steps()) = x.qpos;
+      if (d.qvel.rows() > 0) d.qvel.middleRows(at, x.steps()) = x.qvel;
     };
     put(a, 0);
     put(b, a.steps());
@@ -752,6 +777,11 @@ int dataset_command(int argc, char** argv) {
   std::printf("pioneer: %s\n", d.pioneer.empty() ? "(not recorded)" : d.pioneer.c_str());
   std::printf("samples: %ld\nepisodes: %ld\nreturn: %s\nlength: %s\n", long(d.steps()), long(s.episodes),
               mean_std(s.return_mean, s.return_std).c_str(), mean_std(s.length_mean, s.length_std).c_str());
+  if (d.qpos.rows() > 0 || d.qvel.rows() > 0)
+    std::printf("infos: qpos %ld x %ld, qvel %ld x %ld (the physics state of each observation)\n", long(d.qpos.rows()),
+                long(d.qpos.cols()), long(d.qvel.rows()), long(d.qvel.cols()));
+  else
+    std::printf("infos: none (no physics states)\n");
   std::printf("digest: %016llx (FNV-1a of observations, actions, rewards, terminals, timeouts, next_observations)\n",
               static_cast<unsigned long long>(digest(d)));
   return 0;

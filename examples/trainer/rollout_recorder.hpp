@@ -3,7 +3,9 @@
 // bounds), the reward, terminated and truncated, and the observation after the step (the ended
 // episode's last one where it ended). It sits directly on the body's VectorEnv, under the
 // normalisers, so the rows are what a dataset stores (odm collect's medium-replay level) and not
-// what the policy saw. Storage for `steps` steps per copy is allocated once; clear() starts the
+// what the policy saw. Where the copies have a physics state (odm/env/physics_state.hpp: the
+// MuJoCo bodies), the state each observation was made in is kept too (D4RL's infos/qpos, qvel).
+// Storage for `steps` steps per copy is allocated once; clear() starts the
 // next rollout. Everything else is forwarded, snapshots included (exact resume, design 0038).
 #pragma once
 
@@ -12,6 +14,7 @@
 #include <vector>
 
 #include "odm/core/error.hpp"
+#include "odm/env/physics_state.hpp"
 #include "odm/env/snapshot.hpp"
 #include "odm/env/vector_environment_concept.hpp"
 
@@ -24,6 +27,7 @@ class RolloutRecorder {
   struct Rollout {
     Index copies = 0, steps = 0;
     RowMatrix<float> observations, actions, next_observations;
+    RowMatrix<float> qpos, qvel;  // rows x nq, rows x nv; 0 columns without physics states
     std::vector<float> rewards;
     std::vector<std::uint8_t> terminals, timeouts;
   };
@@ -35,6 +39,10 @@ class RolloutRecorder {
     r_.observations.setZero(rows, m.flat_obs_size());
     r_.next_observations.setZero(rows, m.flat_obs_size());
     r_.actions.setZero(rows, m.flat_action_size());
+    const env::PhysicsSize ps = env::physics_size_of(inner);
+    r_.qpos.setZero(rows, ps.positions);
+    r_.qvel.setZero(rows, ps.velocities);
+    scratch_.assign(std::size_t(ps.positions + ps.velocities), 0.0);
     r_.rewards.assign(std::size_t(rows), 0.f);
     r_.terminals.assign(std::size_t(rows), 0);
     r_.timeouts.assign(std::size_t(rows), 0);
@@ -53,6 +61,8 @@ class RolloutRecorder {
       r_.observations.row(row) = inner_.flat_observations().row(i).template cast<float>();
       if (actions.rows() == N && actions.cols() == r_.actions.cols())
         r_.actions.row(row) = actions.row(i).template cast<float>();
+      if constexpr (env::VectorWithPhysicsState<V>)
+        env::physics_state_as_float(inner_, i, scratch_, r_.qpos.row(row).data(), r_.qvel.row(row).data());
     }
     inner_.step(actions);  // a bad action throws here, before anything below is kept
     for (Index i = 0; i < N; ++i) {
@@ -99,6 +109,7 @@ class RolloutRecorder {
  private:
   V& inner_;
   Rollout r_;
+  std::vector<double> scratch_;  // one copy's physics state in double
   Index t_ = 0;
 };
 

@@ -56,6 +56,9 @@ def check_d4rl(path, n):
         expect("infos/qvel", f["infos/qvel"][:], cell(n, 3, 6))
         episodes = int(ends.sum()) + (0 if ends[-1] else 1)
         m = f["metadata/odm"]
+        if (m["infos/nq"][()], m["infos/nv"][()]) != (4, 3):
+            print("infos/nq, infos/nv", m["infos/nq"][()], m["infos/nv"][()], "!= the widths 4, 3")
+            sys.exit(1)
         if m["statistics/episodes"][()] != episodes:
             print("statistics/episodes", m["statistics/episodes"][()], "!=", episodes)
             sys.exit(1)
@@ -74,7 +77,7 @@ def check_d4rl(path, n):
 def check_minari(path, n):
     with h5py.File(path, "r") as f:
         names = sorted(f.keys(), key=lambda s: int(s.split("_")[1]))
-        obs, nxt, act, rew, term, trunc = [], [], [], [], [], []
+        obs, nxt, act, rew, term, trunc, qpos, qvel = [], [], [], [], [], [], [], []
         for name in names:
             g = f[name]
             T = int(g.attrs["total_steps"])
@@ -89,6 +92,7 @@ def check_minari(path, n):
                     sys.exit(1)
             o = g["observations"][:]
             obs.append(o[:-1]); nxt.append(o[-1:])
+            qpos.append(g["infos/qpos"][:]); qvel.append(g["infos/qvel"][:])
             act.append(g["actions"][:]); rew.append(g["rewards"][:])
             term.append(g["terminations"][:]); trunc.append(g["truncations"][:])
         o = np.concatenate(obs)
@@ -99,6 +103,11 @@ def check_minari(path, n):
         expect("final observations", np.concatenate(nxt).astype(np.float32), cell(n, ns, 2)[ends])
         expect("actions", np.concatenate(act), cell(n, act[0].shape[1], 3) / np.float32(8))
         expect("rewards", np.concatenate(rew).astype(np.float32), cell(n, 1, 4)[:, 0])
+        expect("infos/qpos", np.concatenate(qpos), cell(n, 4, 5))
+        expect("infos/qvel", np.concatenate(qvel), cell(n, 3, 6))
+        if (f.attrs["odm.infos.nq"], f.attrs["odm.infos.nv"]) != (4, 3):
+            print("odm.infos.nq, odm.infos.nv", f.attrs["odm.infos.nq"], f.attrs["odm.infos.nv"])
+            sys.exit(1)
         print(f"h5py read {path}: {n} steps in {len(names)} episodes, body {f.attrs['odm.body.name']}")
 
 

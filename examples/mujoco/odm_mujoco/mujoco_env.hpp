@@ -14,6 +14,13 @@
 // the step's final mj_step) are kept, about nq + 3 nv + nu numbers a step, and a restore sets
 // them and makes that call again: mjData then holds what it held, bit for bit
 // (docs/design/0038).
+//
+// The physics state (odm/env/physics_state.hpp) is mjData's qpos and qvel, what the observation
+// was made in; set_physics_state() is Gym's set_state (qpos, qvel, then mj_forward). Gym's and
+// MetaMorph's observations read body positions that mj_step left at the start of its last
+// substep, so for bodies whose observation has such entries (Unimal, ragdoll, reacher, ant's
+// contact forces) the observation there differs from the recorded one by that substep's motion;
+// for those made of qpos and qvel alone (hopper, halfcheetah, walker2d, swimmer) it is the same.
 #pragma once
 
 #include <mujoco/mujoco.h>
@@ -27,6 +34,7 @@
 #include <vector>
 
 #include "odm/env/environment.hpp"
+#include "odm/env/physics_state.hpp"
 #include "odm/env/snapshot.hpp"
 #include "odm_mujoco/handlers.hpp"
 #include "odm_mujoco/model.hpp"
@@ -189,6 +197,43 @@ class MujocoEnv {
     return step_.observation;
   }
 
+  env::PhysicsSize physics_size() const { return {model_->nq, model_->nv}; }
+  void physics_state(std::span<double> q, std::span<double> v) const {
+    check_physics_size("physics_state", q.size(), v.size());
+    std::copy_n(data_->qpos, model_->nq, q.data());
+    std::copy_n(data_->qvel, model_->nv, v.data());
+  }
+  // Within an episode (after reset), as D4RL users set a recorded row's state: time, actuator
+  // and task state stay; a snapshot taken afterwards replays this state's mj_forward.
+  const env::Observation& set_physics_state(std::span<const double> q, std::span<const double> v) {
+    check_physics_size("set_physics_state", q.size(), v.size());
+    if (!running_)
+      throw UsageError("odm::mujoco::MujocoEnv '" + morphology_.name +
+                       "': set_physics_state: call reset(seed) first");
+    for (std::size_t i = 0; i < q.size() + v.size(); ++i) {
+      const double x = i < q.size() ? q[i] : v[i - q.size()];
+      if (!std::isfinite(x) || std::abs(x) > mjMAXVAL)
+        throw ValueError("odm::mujoco::MujocoEnv '" + morphology_.name + "': set_physics_state: " +
+                         (i < q.size() ? "qpos[" + std::to_string(i) : "qvel[" + std::to_string(i - q.size())) +
+                         "] is " + std::to_string(x) + " (must be finite, at most mjMAXVAL)");
+    }
+    const mjModel* m = model_.get();
+    mjData* d = data_.get();
+    running_ = false;
+    try {
+      std::copy(q.begin(), q.end(), d->qpos);
+      std::copy(v.begin(), v.end(), d->qvel);
+      last_call_.capture(m, d, Call::forward);
+      mj_forward(m, d);
+      if (task_->needs_contact_forces()) mj_rnePostConstraint(m, d);
+    } catch (const SimulatorError& e) {
+      throw SimulatorError("odm::mujoco::MujocoEnv '" + morphology_.name + "': set_physics_state: " + e.what());
+    }
+    task_->observe(m, d, step_.observation);
+    running_ = true;
+    return step_.observation;
+  }
+
   // For tests and tools: the model, this copy's data, and the task.
   const mjModel* model() const { return model_.get(); }
   mjData* data() { return data_.get(); }
@@ -201,6 +246,13 @@ class MujocoEnv {
   // (MuJoCo then drops constraints and the physics is wrong): either ends the episode.
   static constexpr int kFailureWarnings[] = {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC,
                                              mjWARN_CONTACTFULL, mjWARN_CNSTRFULL};
+
+  void check_physics_size(const char* what, std::size_t nq, std::size_t nv) const {
+    if (nq != std::size_t(model_->nq) || nv != std::size_t(model_->nv))
+      throw ShapeError("odm::mujoco::MujocoEnv '" + morphology_.name + "': " + what + ": qpos has " +
+                       std::to_string(nq) + " entries and qvel " + std::to_string(nv) + ", the model has nq = " +
+                       std::to_string(model_->nq) + ", nv = " + std::to_string(model_->nv));
+  }
 
   bool bad_state() const {
     const mjModel* m = model_.get();
@@ -304,5 +356,6 @@ class MujocoEnv {
 
 static_assert(env::check_environment<MujocoEnv>());
 static_assert(env::Snapshottable<MujocoEnv>);
+static_assert(env::SettablePhysicsState<MujocoEnv>);
 
 }  // namespace odm::mujoco

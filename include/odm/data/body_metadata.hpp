@@ -13,9 +13,12 @@
 //   pioneer                                    string
 //   statistics/obs_mean, statistics/obs_std (n_s) float64; statistics/episodes int64;
 //   statistics/{reward,return,length}_{mean,std} float64 scalars
+//   infos/nq, infos/nv                         int64: the widths of infos/qpos and infos/qvel,
+//                                              present when they are
 #pragma once
 
 #include <string>
+#include <tuple>
 
 #include "odm/data/dataset.hpp"
 #include "odm/data/hdf5_file.hpp"
@@ -200,6 +203,37 @@ inline void write_statistics(const h5::File& f, hid_t loc, const MetadataPlace& 
   put_double(f, loc, p, "statistics/return_std", s.return_std);
   put_double(f, loc, p, "statistics/length_mean", s.length_mean);
   put_double(f, loc, p, "statistics/length_std", s.length_std);
+}
+
+// infos/nq and infos/nv beside the physics states the data carry (none when they carry none).
+inline void write_infos_sizes(const h5::File& f, hid_t loc, const MetadataPlace& p, const Dataset& d) {
+  if (d.qpos.rows() > 0) detail::put_int(f, loc, p, "infos/nq", d.qpos.cols());
+  if (d.qvel.rows() > 0) detail::put_int(f, loc, p, "infos/nv", d.qvel.cols());
+}
+
+// The widths of the states read against infos/nq and infos/nv, where the file has them (D4RL's
+// own files do not: their widths are taken as they are).
+inline void check_infos_sizes(const h5::File& f, hid_t loc, const MetadataPlace& p, const Dataset& d) {
+  for (auto [size_key, key, m] : {std::tuple{"infos/nq", "infos/qpos", &d.qpos},
+                                  std::tuple{"infos/nv", "infos/qvel", &d.qvel}}) {
+    const std::string name = p.name(size_key);
+    bool has = false;
+    if (p.node == h5::Node::dataset) {
+      has = h5::exists(loc, name);
+    } else {
+      const htri_t r = H5Aexists(loc, name.c_str());
+      if (r < 0) h5::fail(f.path, "cannot look up '" + name + "'");
+      has = r > 0;
+    }
+    if (!has) continue;
+    const std::int64_t want = detail::get_int(f, loc, p, size_key);
+    if (m->rows() == 0)
+      throw ValueError(f.path + ": '" + name + "' is " + std::to_string(want) + " but the file has no '" + key +
+                       "' (the physics states are missing)");
+    if (m->cols() != want)
+      throw ValueError(f.path + ": '" + key + "' has " + std::to_string(m->cols()) + " columns, '" + name +
+                       "' says " + std::to_string(want));
+  }
 }
 
 // The body for reading a file: the file's own, or the caller's when the file has none (a plain

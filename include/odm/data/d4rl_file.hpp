@@ -3,7 +3,7 @@
 //   observations (N x n_s), actions (N x n_a), rewards (N), next_observations (N x n_s)  float32
 //   terminals (N), timeouts (N)                                            bool (h5py's int8 enum)
 //   infos/qpos (N x nq), infos/qvel (N x nv)                               float32, optional
-//   metadata/odm/...  the body, pioneer and statistics (body_metadata.hpp)
+//   metadata/odm/...  the body, pioneer and statistics (body_metadata.hpp), nq and nv  the body, pioneer and statistics (body_metadata.hpp)
 //
 // The reader takes observations, actions, rewards, terminals and timeouts as required keys and
 // next_observations and infos/* as optional; floats of any width, flags as bool or integer 0/1.
@@ -89,6 +89,7 @@ inline void write_d4rl(const std::string& path, const Dataset& d) {
     h5::write_text(f, root, p.node, p.name("format"), "odm dataset 1, D4RL layout");
     h5::write_text(f, root, p.node, p.name("pioneer"), d.pioneer);
     write_body(f, root, p, d.body);
+    write_infos_sizes(f, root, p, d);
     write_statistics(f, root, p, compute_statistics(d.observations, d.rewards, d.episode_starts()));
   });
 }
@@ -124,6 +125,7 @@ inline Dataset read_d4rl(const std::string& path, const env::Morphology* body = 
       detail::check_rows(f, key, m.rows(), n, "observations");
       (std::string(key) == "infos/qpos" ? d.qpos : d.qvel) = std::move(m);
     }
+  check_infos_sizes(f, root, p, d);
   d.finish(path);
   if (h5::exists(root, p.name("statistics/episodes"))) {
     const auto want = detail::get_int(f, root, p, "statistics/episodes");

@@ -65,6 +65,7 @@ inline void write_minari(const std::string& path, const Dataset& d) {
     h5::write_text(f, root, p.node, p.name("format"), "odm dataset 1, Minari layout");
     h5::write_text(f, root, p.node, p.name("pioneer"), d.pioneer);
     write_body(f, root, p, d.body);
+    write_infos_sizes(f, root, p, d);
     write_statistics(f, root, p, compute_statistics(d.observations, d.rewards, starts));
   });
 }
@@ -170,6 +171,7 @@ inline Dataset read_minari(const std::string& path, const env::Morphology* body 
     }
     row += T;
   }
+  check_infos_sizes(f, root, p, d);
   d.finish(path);
   return d;
 }
