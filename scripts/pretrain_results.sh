@@ -11,10 +11,17 @@
 # writes; D4RL layout with odm's body metadata), body one of hopper,
 # halfcheetah, walker2d, ant, unimal-<name> (every Unimal file joins one stage), level one of
 # expert, medium-expert, medium, medium-replay, random. BUDGET_PER_STAGE: samples (default 200000).
+# The Unimal datasets may live in a folder of their own: UNIMAL_DATA_DIR (default DATA_DIR), in
+# either form (unimal-<name>-<level>.hdf5, or pioneers.sh's unimal-<name>/<level>.hdf5). Their
+# env= is unimal:<path of the body's xml>, what odm eval and odm pretrain's checkpoints need: the
+# folder's collect.txt says it; for a bare file, <name>.xml is looked up in $ODM_UNIMAL_DIR/xml,
+# data/unimal-100/xml, ../shared/data/unimal-100/xml.
 # Environment: ODM (default build/release/examples/odm), SEEDS (default "0 1 2"), THREADS (1: on this
 # shared 2-core machine 2 kernel threads ran 2.8x slower than 1, docs/pretraining.md).
 set -euo pipefail
 data="$(cd "$1" && pwd)"
+udata="$(cd "${UNIMAL_DATA_DIR:-$data}" && pwd)"
+root="$(cd "$(dirname "$0")/.." && pwd)"
 out="${2:-runs/pretrain-results}"
 budget="${3:-200000}"
 odm="${ODM:-build/release/examples/odm}"
@@ -37,13 +44,30 @@ cfg="$out/curriculum.cfg"
       echo "dataset = $f $level env=$body"
     done
   done
-  files=$(ls "$data"/unimal-*.hdf5 2>/dev/null || true)
+  # Unimal: unimal-<name>-<level>.hdf5 files, or pioneers.sh's unimal-<name>/<level>.hdf5 folders.
+  files=$(ls "$udata"/unimal-*.hdf5 "$udata"/unimal-*/*.hdf5 2>/dev/null || true)
   if [ -n "$files" ]; then
     echo "[stage unimal]"
     echo "budget = $budget samples"
     for f in $files; do
-      name=$(basename "$f" .hdf5); name=${name#unimal-}; level=${name##*-}; file=${name%-*}
-      echo "dataset = $f $level env=unimal:$file.xml"
+      if [ "$(dirname "$f")" = "$udata" ]; then  # unimal-<name>-<level>.hdf5
+        stem=$(basename "$f" .hdf5); stem=${stem#unimal-}; level=""
+        for l in medium-replay medium-expert expert medium random; do  # longest first: medium-* end in a level too
+          case "$stem" in *-"$l") level=$l; name=${stem%-"$l"}; break ;; esac
+        done
+        [ -n "$level" ] || { echo "pretrain_results.sh: $f: the name ends in no level" >&2; exit 2; }
+        xml=""
+        for d in "${ODM_UNIMAL_DIR:-}" "$root/data/unimal-100" "$root/../shared/data/unimal-100"; do
+          [ -n "$d" ] && [ -f "$d/xml/$name.xml" ] && { xml="$(cd "$d/xml" && pwd)/$name.xml"; break; }
+        done
+        [ -n "$xml" ] || { echo "pretrain_results.sh: $f: no $name.xml in the Unimal folders (set ODM_UNIMAL_DIR)" >&2; exit 2; }
+        env="unimal:$xml"
+      else  # unimal-<name>/<level>.hdf5: odm collect's folder says which body
+        level=$(basename "$f" .hdf5)
+        env=$(sed -n 's/^body = //p' "$(dirname "$f")/collect.txt" 2>/dev/null || true)
+        case "$env" in unimal:*) ;; *) echo "pretrain_results.sh: $(dirname "$f")/collect.txt names no Unimal body" >&2; exit 2 ;; esac
+      fi
+      echo "dataset = $f $level env=$env"
     done
   fi
 } > "$cfg"
