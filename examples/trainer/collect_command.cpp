@@ -7,6 +7,8 @@
 //                           snapshot-<step>.safetensors (policy + observation statistics),
 //                           rollout-<iteration>.bin (each rollout it saw, raw), trained.txt (done)
 //   snapshots.csv           each snapshot's stochastic evaluation (the medium level's choice)
+//   progress.csv            SB3's columns per pioneer iteration (as odm train's), then one row per
+//                           phase: the snapshots' evaluation and each level (collect/* columns)
 //   random.hdf5, medium.hdf5, medium-replay.hdf5, expert.hdf5, medium-expert.hdf5   D4RL layout
 //   minari/<level>/data/main_data.hdf5   with --minari
 //   summary.txt             the levels' statistics and this process's wall times
@@ -44,6 +46,8 @@
 #include "odm/rl/gaussian_actor.hpp"
 #include "odm/rl/mlp_actor_critic.hpp"
 #include "odm/rl/ppo.hpp"
+#include "odm/rl/ppo_columns.hpp"
+#include "odm/run/progress_log.hpp"
 #include "odm/run/run_checkpoint.hpp"
 #include "odm/run/run_directory.hpp"
 #include "odm/run/stop_signal.hpp"
@@ -209,6 +213,37 @@ data::Dataset empty_dataset(const env::Morphology& body, Index rows, env::Physic
   return d;
 }
 
+// ---- progress.csv ----
+
+// A row of progress.csv: a pioneer iteration (phase 0: SB3's columns, as odm train writes them), or
+// a phase after training (its own columns; the iteration column then counts on from the last
+// iteration, so the first column keys every row and a resume keeps exactly the finished ones).
+constexpr long kPhaseEvaluation = 1, kPhaseFirstLevel = 2;  // levels in kLevelNames' order
+constexpr const char* kLevelNames[] = {"random", "medium", "medium-replay", "expert", "medium-expert"};
+struct CollectRow {
+  rl::IterationStats ppo;
+  long phase = 0;
+  double steps = std::nan(""), seconds = std::nan(""), return_mean = std::nan("");
+};
+std::vector<run::Column<CollectRow>> collect_columns() {
+  std::vector<run::Column<CollectRow>> columns;
+  for (const auto& c : rl::ppo_columns()) {
+    const bool key = columns.empty();
+    columns.push_back({c.name, [f = c.value, key](const CollectRow& r) { return r.phase == 0 || key ? f(r.ppo) : std::nan(""); },
+                       c.kind});
+  }
+  const auto phase_only = [](double CollectRow::*m) {
+    return [m](const CollectRow& r) { return r.phase == 0 ? std::nan("") : r.*m; };
+  };
+  columns.push_back({"collect/phase", [](const CollectRow& r) { return double(r.phase); }, run::integer});
+  columns.push_back({"collect/phase_steps", phase_only(&CollectRow::steps), run::integer});
+  columns.push_back({"collect/phase_seconds", phase_only(&CollectRow::seconds)});
+  columns.push_back({"collect/phase_steps_per_s",
+                     [](const CollectRow& r) { return r.phase == 0 ? std::nan("") : r.steps / r.seconds; }});
+  columns.push_back({"collect/phase_return_mean", phase_only(&CollectRow::return_mean)});
+  return columns;
+}
+
 // ---- snapshots: a policy and the observation statistics it acts with ----
 
 struct Evaluated {
@@ -260,10 +295,22 @@ class Collection {
     for (const auto& f : dir_.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
     prepare_folder();
     pioneer_dir_.emplace(dir_.file("pioneer"));  // after --overwrite has cleared the folder
+    log_.emplace(dir_.file("progress.csv"), collect_columns());
     std::printf("odm collect: body %s -> %s\n%s", p_.body.c_str(), p_.out.c_str(), p_.settings.provenance_text().c_str());
     const auto t0 = Clock::now();
     const long final_step = train();
     const double train_seconds = seconds_since(t0);
+    const long per = s_.envs * long(config_.steps_per_env);
+    final_iteration_ = final_step / per;
+    if (!log_open_) {  // trained by an earlier process: keep its rows and the finished phases'
+      long done = 0;
+      if (fs::exists(dir_.file("snapshots.csv")))
+        for (done = 1; done <= long(std::size(kLevelNames)) &&
+                       fs::exists(dir_.file(std::string(kLevelNames[done - 1]) + ".hdf5"));)
+          ++done;
+      log_->resume(double(final_iteration_ + done));
+      log_open_ = true;
+    }
     const auto t1 = Clock::now();
     const std::vector<Evaluated> evals = evaluate_snapshots();
     const double eval_seconds = seconds_since(t1);
@@ -285,7 +332,6 @@ class Collection {
       std::string name;
       std::function<data::Dataset()> make;
     };
-    const long per = s_.envs * long(config_.steps_per_env);
     const std::vector<Level> levels = {
         {"random", [&] { return act(0, kRandomSeed, "random", evals.front()); }},
         {"medium", [&] { return act(medium->step, kMediumSeed, "medium", *medium); }},
@@ -293,10 +339,16 @@ class Collection {
         {"expert", [&] { return act(expert.step, kExpertSeed, "expert", expert); }},
         {"medium-expert", [&] { return concatenate(); }},
     };
-    for (const auto& level : levels) {
+    for (std::size_t l = 0; l < levels.size(); ++l) {
+      const auto& level = levels[l];
       const std::string file = dir_.file(level.name + ".hdf5");
+      if (level.name != kLevelNames[l]) throw std::logic_error("odm collect: the levels' order");
       if (!fs::exists(file)) {
+        const auto started = Clock::now();
         data::Dataset d = level.make();
+        // The row before the file: a process killed between them leaves a row that a resume,
+        // seeing no file, drops and writes again.
+        log_phase(kPhaseFirstLevel + long(l), double(d.steps()), seconds_since(started), d.statistics.return_mean);
         data::write_d4rl(file, d);
         std::printf("wrote %s: %ld samples, %ld episodes\n", file.c_str(), long(d.steps()), long(d.episodes()));
         kill_point("after writing " + file);
@@ -347,7 +399,7 @@ class Collection {
       throw ValueError(p_.out + " already holds a collection; continue it with --resume " + p_.out +
                        ", replace it with --overwrite, or give another --out");
     if (has) {  // --overwrite: only what a collection writes
-      for (const char* f : {"pioneer", "minari", "collect.txt", "snapshots.csv", "summary.txt", "random.hdf5",
+      for (const char* f : {"pioneer", "minari", "collect.txt", "snapshots.csv", "summary.txt", "progress.csv", "random.hdf5",
                             "medium.hdf5", "medium-replay.hdf5", "expert.hdf5", "medium-expert.hdf5"})
         fs::remove_all(dir_.file(f));
     }
@@ -383,6 +435,7 @@ class Collection {
     return with_venv([&](auto& venv) -> long {
       rl::Ppo ppo(venv, policy_, config_, std::uint64_t(s_.seed));
       auto save = [&] {
+        log_->sync();
         io::Metadata meta = snapshot_metadata(ppo.timesteps());
         meta.emplace(run::kRunStateKey, run::save_run_state(ppo, venv));
         io::save_checkpoint<float>(ckpt, policy_, ppo.optimizer(), meta);
@@ -397,12 +450,15 @@ class Collection {
           if (it > ppo.iteration()) fs::remove(f);
         for (const auto& [st, f] : numbered_files(pd.path(), "snapshot-", ".safetensors"))
           if (st > ppo.timesteps()) fs::remove(f);
+        log_->resume(double(ppo.iteration()));
         std::printf("pioneer: continues from step %ld (%s)\n", ppo.timesteps(), ckpt.c_str());
       } else {
         for (const auto& [it, f] : numbered_files(pd.path(), "rollout-", ".bin")) fs::remove(f);
         for (const auto& [st, f] : numbered_files(pd.path(), "snapshot-", ".safetensors")) fs::remove(f);
         io::save_checkpoint<float>(pd.file(snapshot_name(0)), policy_, snapshot_metadata(0));  // random
+        log_->start();
       }
+      log_open_ = true;
       const long first = ppo.timesteps(), per = s_.envs * long(config_.steps_per_env);
       const long last = first + (s_.steps > first ? (s_.steps - first + per - 1) / per : 0) * per;
       std::printf("pioneer: PPO on %s to step %ld, %ld copies x %ld steps per iteration, %ld threads; "
@@ -415,6 +471,7 @@ class Collection {
         ppo.learn(s_.steps, [&](const rl::IterationStats& st) {
           write_rollout(pd.file(rollout_name(st.iteration)), recorder_.rollout());
           recorder_.clear();
+          log_->append(CollectRow{st});
           kill_point("pioneer iteration " + std::to_string(st.iteration));
           if (st.total_timesteps >= next_snapshot || st.total_timesteps >= s_.steps) {
             io::save_checkpoint<float>(pd.file(snapshot_name(st.total_timesteps)), policy_,
@@ -461,6 +518,8 @@ class Collection {
     std::vector<Evaluated> out;
     run::StopSignal stop;
     io::Progress progress(long(snaps.size()), "evaluate snapshots", 1.0);
+    const auto started = Clock::now();
+    double steps = 0;
     for (const auto& [step, file] : snaps) {
       if (stop.requested()) throw Stopped{stop.signal()};
       load_snapshot(step, policy, norm);
@@ -469,10 +528,20 @@ class Collection {
                                          ? rl::evaluate(norm, actor, p_.snapshot_episodes, seed, false)
                                          : rl::evaluate(raw, actor, p_.snapshot_episodes, seed, false);
       out.push_back({step, r.mean_return, r.std_return, r.mean_length});
+      steps += std::round(r.mean_length * double(p_.snapshot_episodes));
       progress.update(long(out.size()), {{"step", double(step)}, {"return", r.mean_return}});
     }
+    log_phase(kPhaseEvaluation, steps, seconds_since(started), out.back().return_mean);  // before the file: see run()
     io::write_file_atomically(csv, evaluations_text(out));
     return out;
+  }
+
+  void log_phase(long phase, double steps, double seconds, double return_mean) {
+    CollectRow r;
+    r.ppo.iteration = final_iteration_ + phase;
+    r.phase = phase, r.steps = steps, r.seconds = seconds, r.return_mean = return_mean;
+    log_->append(r);
+    log_->sync();
   }
 
   std::string pioneer_text(const std::string& level, const Evaluated& e, const std::string& how) const {
@@ -625,6 +694,9 @@ class Collection {
   CollectPolicy policy_;
   run::RunDirectory dir_;
   std::optional<run::RunDirectory> pioneer_dir_;
+  std::optional<run::ProgressLog<CollectRow>> log_;
+  bool log_open_ = false;     // started or resumed by this process
+  long final_iteration_ = 0;  // the pioneer's last iteration: phase rows are keyed after it
 };
 
 const char* kCollectUsage =

@@ -23,10 +23,18 @@ files="random.hdf5 medium.hdf5 medium-replay.hdf5 expert.hdf5 medium-expert.hdf5
        minari/random/data/main_data.hdf5 minari/medium/data/main_data.hdf5
        minari/medium-replay/data/main_data.hdf5 minari/expert/data/main_data.hdf5
        minari/medium-expert/data/main_data.hdf5"
+# progress.csv's rows without their timings: which rows, and the values a resumed run makes again.
+rows() {
+  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++)
+                       if ($i ~ /^(time\/iterations|time\/total_timesteps|rollout\/ep_rew_mean|collect\/phase|collect\/phase_steps|collect\/phase_return_mean)$/) k[i] = 1 }
+           { s = ""; for (i = 1; i <= NF; i++) if (i in k) s = s $i ","; print s }' "$1/progress.csv"
+}
 same() {  # same <collection a> <collection b> <what>
   for f in $files; do
     cmp "$1/$f" "$2/$f" || { echo "$3: $f differs from the uninterrupted collection's"; exit 1; }
   done
+  diff <(rows "$1") <(rows "$2") > /dev/null ||
+    { diff <(rows "$1") <(rows "$2") | head; echo "$3: progress.csv's rows differ from the uninterrupted collection's"; exit 1; }
 }
 
 "$odm" collect "${args[@]}" --out "$dir/full" > "$dir/full.log" 2>&1 || { cat "$dir/full.log"; exit 1; }
@@ -34,6 +42,21 @@ for level in random medium medium-replay expert medium-expert; do
   [ -f "$dir/full/$level.hdf5" ] || { echo "no $level.hdf5"; exit 1; }
 done
 grep -q '^| medium-replay | ' "$dir/full/summary.txt" || { echo "no summary table"; exit 1; }
+# progress.csv: the 8 pioneer iterations (phase 0) keyed 1..8, then the snapshots' evaluation
+# (phase 1) and the five levels (phases 2..6) keyed 9..14, each level with its rows and return.
+rows "$dir/full" > "$dir/rows.txt"
+cat "$dir/rows.txt"
+[ "$(sed -n '2,$p' "$dir/rows.txt" | cut -d, -f1 | tr '\n' ' ')" = "1 2 3 4 5 6 7 8 9 10 11 12 13 14 " ] ||
+  { echo "progress.csv: rows are not keyed 1..14"; exit 1; }
+[ "$(sed -n '2,$p' "$dir/rows.txt" | cut -d, -f4 | tr '\n' ' ')" = "0 0 0 0 0 0 0 0 1 2 3 4 5 6 " ] ||
+  { echo "progress.csv: phases are not 8 iterations, the evaluation and five levels"; exit 1; }
+phase=2
+for level in random medium medium-replay expert medium-expert; do
+  n=$(grep "^| $level | " "$dir/full/summary.txt" | cut -d'|' -f3 | tr -d ' ')
+  [ "$(awk -F, -v p=$phase 'NR > 1 && $4 == p { print $5 }' "$dir/rows.txt")" = "$n" ] ||
+    { echo "progress.csv: the $level row does not say its $n steps"; exit 1; }
+  phase=$((phase + 1))
+done
 
 # odm dataset info agrees with the summary: samples, episodes, return, length.
 "$odm" dataset info "$dir/full/medium.hdf5" > "$dir/info.txt"
@@ -118,6 +141,7 @@ for sig in KILL INT; do
   for f in random.hdf5 medium.hdf5 medium-replay.hdf5 expert.hdf5 medium-expert.hdf5 snapshots.csv; do
     cmp "$out/$f" "$dir/long/$f" || { echo "SIG$sig and resume: $f differs"; exit 1; }
   done
+  diff <(rows "$out") <(rows "$dir/long") > /dev/null || { echo "SIG$sig and resume: progress.csv's rows differ"; exit 1; }
 done
 
 # Refusals: an existing collection without --resume or --overwrite; a resume with other sizes.
