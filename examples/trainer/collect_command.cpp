@@ -7,6 +7,8 @@
 //                           snapshot-<step>.safetensors (policy + observation statistics),
 //                           rollout-<iteration>.bin (each rollout it saw, raw), trained.txt (done)
 //   snapshots.csv           each snapshot's stochastic evaluation (the medium level's choice)
+//   progress.csv            SB3's columns per pioneer iteration (as odm train's), then one row per
+//                           phase: the snapshots' evaluation and each level (collect/* columns)
 //   random.hdf5, medium.hdf5, medium-replay.hdf5, expert.hdf5, medium-expert.hdf5   D4RL layout
 //   minari/<level>/data/main_data.hdf5   with --minari
 //   summary.txt             the levels' statistics and this process's wall times
@@ -36,6 +38,7 @@
 #include "command_line.hpp"
 #include "odm/data/d4rl_file.hpp"
 #include "odm/data/minari_file.hpp"
+#include "odm/env/physics_state.hpp"
 #include "odm/io/checkpoint.hpp"
 #include "odm/io/durable_file.hpp"
 #include "odm/io/progress.hpp"
@@ -43,6 +46,8 @@
 #include "odm/rl/gaussian_actor.hpp"
 #include "odm/rl/mlp_actor_critic.hpp"
 #include "odm/rl/ppo.hpp"
+#include "odm/rl/ppo_columns.hpp"
+#include "odm/run/progress_log.hpp"
 #include "odm/run/run_checkpoint.hpp"
 #include "odm/run/run_directory.hpp"
 #include "odm/run/stop_signal.hpp"
@@ -123,17 +128,21 @@ std::string read_text(const std::string& path) {
 
 // ---- the raw rollouts (medium-replay's rows), one file per iteration ----
 
-constexpr char kRolloutMagic[8] = {'o', 'd', 'm', 'r', 'o', 'l', 'l', '1'};
+// Version 2 holds the physics states (nq, nv columns; 0 for a body without them).
+constexpr char kRolloutMagic[8] = {'o', 'd', 'm', 'r', 'o', 'l', 'l', '2'};
+constexpr std::size_t kRolloutHead = 8 + 6 * 8;
 
 template <class Rollout>
 void write_rollout(const std::string& path, const Rollout& r) {
-  const std::int64_t head[4] = {r.copies, r.steps, r.observations.cols(), r.actions.cols()};
+  const std::int64_t head[6] = {r.copies, r.steps, r.observations.cols(), r.actions.cols(), r.qpos.cols(),
+                                r.qvel.cols()};
   auto bytes = [](const auto* p, std::size_t n) { return std::string_view(reinterpret_cast<const char*>(p), n); };
   const std::string_view pieces[] = {
       bytes(kRolloutMagic, 8), bytes(head, sizeof head),
       bytes(r.observations.data(), std::size_t(r.observations.size()) * 4),
       bytes(r.actions.data(), std::size_t(r.actions.size()) * 4),
       bytes(r.next_observations.data(), std::size_t(r.next_observations.size()) * 4),
+      bytes(r.qpos.data(), std::size_t(r.qpos.size()) * 4), bytes(r.qvel.data(), std::size_t(r.qvel.size()) * 4),
       bytes(r.rewards.data(), r.rewards.size() * 4), bytes(r.terminals.data(), r.terminals.size()),
       bytes(r.timeouts.data(), r.timeouts.size())};
   io::write_file_atomically(path, pieces);
@@ -145,15 +154,16 @@ void read_rollout_into(const std::string& path, Index copies, Index steps, data:
                        std::vector<Index>& at) {
   const std::string s = read_text(path);
   const Index ns = d.observations.cols(), na = d.actions.cols(), rows = copies * steps;
-  const std::size_t want = 8 + 32 + std::size_t(rows) * std::size_t(4 * (2 * ns + na + 1) + 2);
-  std::int64_t head[4] = {};
-  if (s.size() >= 40) std::memcpy(head, s.data() + 8, sizeof head);
+  const Index nq = d.qpos.cols(), nv = d.qvel.cols();
+  const std::size_t want = kRolloutHead + std::size_t(rows) * std::size_t(4 * (2 * ns + na + nq + nv + 1) + 2);
+  std::int64_t head[6] = {};
+  if (s.size() >= kRolloutHead) std::memcpy(head, s.data() + 8, sizeof head);
   if (s.size() != want || std::memcmp(s.data(), kRolloutMagic, 8) != 0 || head[0] != copies ||
-      head[1] != steps || head[2] != ns || head[3] != na)
+      head[1] != steps || head[2] != ns || head[3] != na || head[4] != nq || head[5] != nv)
     throw ValueError(path + ": not a rollout of " + std::to_string(copies) + " copies x " +
                      std::to_string(steps) + " steps for this body (" + std::to_string(s.size()) +
                      " bytes, expected " + std::to_string(want) + "); remove the collection and start again");
-  const char* p = s.data() + 40;
+  const char* p = s.data() + kRolloutHead;
   auto block = [&](std::size_t width_bytes) {
     const char* b = p;
     p += std::size_t(rows) * width_bytes;
@@ -162,6 +172,8 @@ void read_rollout_into(const std::string& path, Index copies, Index steps, data:
   const char* obs = block(std::size_t(ns) * 4);
   const char* act = block(std::size_t(na) * 4);
   const char* next = block(std::size_t(ns) * 4);
+  const char* qpos = block(std::size_t(nq) * 4);
+  const char* qvel = block(std::size_t(nv) * 4);
   const char* rew = block(4);
   const char* term = block(1);
   const char* trunc = block(1);
@@ -171,6 +183,8 @@ void read_rollout_into(const std::string& path, Index copies, Index steps, data:
       std::memcpy(d.observations.row(Index(dst)).data(), obs + src * std::size_t(ns) * 4, std::size_t(ns) * 4);
       std::memcpy(d.actions.row(Index(dst)).data(), act + src * std::size_t(na) * 4, std::size_t(na) * 4);
       std::memcpy(d.next_observations.row(Index(dst)).data(), next + src * std::size_t(ns) * 4, std::size_t(ns) * 4);
+      if (nq > 0) std::memcpy(d.qpos.row(Index(dst)).data(), qpos + src * std::size_t(nq) * 4, std::size_t(nq) * 4);
+      if (nv > 0) std::memcpy(d.qvel.row(Index(dst)).data(), qvel + src * std::size_t(nv) * 4, std::size_t(nv) * 4);
       std::memcpy(&d.rewards[Index(dst)], rew + src * 4, 4);
       d.terminals[dst] = std::uint8_t(term[src]);
       d.timeouts[dst] = std::uint8_t(trunc[src]);
@@ -184,8 +198,11 @@ void end_streams(data::Dataset& d, const std::vector<Index>& ends) {
     if (e > 0 && !d.episode_ends_at(e - 1)) d.timeouts[std::size_t(e - 1)] = 1;
 }
 
-data::Dataset empty_dataset(const env::Morphology& body, Index rows) {
+// Rows of zeros; physics states of the given widths (none when both are 0).
+data::Dataset empty_dataset(const env::Morphology& body, Index rows, env::PhysicsSize ps) {
   data::Dataset d;
+  if (ps.positions > 0) d.qpos.setZero(rows, ps.positions);
+  if (ps.velocities > 0) d.qvel.setZero(rows, ps.velocities);
   d.body = body;
   d.observations.setZero(rows, body.flat_obs_size());
   d.next_observations.setZero(rows, body.flat_obs_size());
@@ -194,6 +211,37 @@ data::Dataset empty_dataset(const env::Morphology& body, Index rows) {
   d.terminals.assign(std::size_t(rows), 0);
   d.timeouts.assign(std::size_t(rows), 0);
   return d;
+}
+
+// ---- progress.csv ----
+
+// A row of progress.csv: a pioneer iteration (phase 0: SB3's columns, as odm train writes them), or
+// a phase after training (its own columns; the iteration column then counts on from the last
+// iteration, so the first column keys every row and a resume keeps exactly the finished ones).
+constexpr long kPhaseEvaluation = 1, kPhaseFirstLevel = 2;  // levels in kLevelNames' order
+constexpr const char* kLevelNames[] = {"random", "medium", "medium-replay", "expert", "medium-expert"};
+struct CollectRow {
+  rl::IterationStats ppo;
+  long phase = 0;
+  double steps = std::nan(""), seconds = std::nan(""), return_mean = std::nan("");
+};
+std::vector<run::Column<CollectRow>> collect_columns() {
+  std::vector<run::Column<CollectRow>> columns;
+  for (const auto& c : rl::ppo_columns()) {
+    const bool key = columns.empty();
+    columns.push_back({c.name, [f = c.value, key](const CollectRow& r) { return r.phase == 0 || key ? f(r.ppo) : std::nan(""); },
+                       c.kind});
+  }
+  const auto phase_only = [](double CollectRow::*m) {
+    return [m](const CollectRow& r) { return r.phase == 0 ? std::nan("") : r.*m; };
+  };
+  columns.push_back({"collect/phase", [](const CollectRow& r) { return double(r.phase); }, run::integer});
+  columns.push_back({"collect/phase_steps", phase_only(&CollectRow::steps), run::integer});
+  columns.push_back({"collect/phase_seconds", phase_only(&CollectRow::seconds)});
+  columns.push_back({"collect/phase_steps_per_s",
+                     [](const CollectRow& r) { return r.phase == 0 ? std::nan("") : r.steps / r.seconds; }});
+  columns.push_back({"collect/phase_return_mean", phase_only(&CollectRow::return_mean)});
+  return columns;
 }
 
 // ---- snapshots: a policy and the observation statistics it acts with ----
@@ -247,10 +295,22 @@ class Collection {
     for (const auto& f : dir_.removed_temporaries()) std::printf("removed a stale %s\n", f.c_str());
     prepare_folder();
     pioneer_dir_.emplace(dir_.file("pioneer"));  // after --overwrite has cleared the folder
+    log_.emplace(dir_.file("progress.csv"), collect_columns());
     std::printf("odm collect: body %s -> %s\n%s", p_.body.c_str(), p_.out.c_str(), p_.settings.provenance_text().c_str());
     const auto t0 = Clock::now();
     const long final_step = train();
     const double train_seconds = seconds_since(t0);
+    const long per = s_.envs * long(config_.steps_per_env);
+    final_iteration_ = final_step / per;
+    if (!log_open_) {  // trained by an earlier process: keep its rows and the finished phases'
+      long done = 0;
+      if (fs::exists(dir_.file("snapshots.csv")))
+        for (done = 1; done <= long(std::size(kLevelNames)) &&
+                       fs::exists(dir_.file(std::string(kLevelNames[done - 1]) + ".hdf5"));)
+          ++done;
+      log_->resume(double(final_iteration_ + done));
+      log_open_ = true;
+    }
     const auto t1 = Clock::now();
     const std::vector<Evaluated> evals = evaluate_snapshots();
     const double eval_seconds = seconds_since(t1);
@@ -272,7 +332,6 @@ class Collection {
       std::string name;
       std::function<data::Dataset()> make;
     };
-    const long per = s_.envs * long(config_.steps_per_env);
     const std::vector<Level> levels = {
         {"random", [&] { return act(0, kRandomSeed, "random", evals.front()); }},
         {"medium", [&] { return act(medium->step, kMediumSeed, "medium", *medium); }},
@@ -280,10 +339,16 @@ class Collection {
         {"expert", [&] { return act(expert.step, kExpertSeed, "expert", expert); }},
         {"medium-expert", [&] { return concatenate(); }},
     };
-    for (const auto& level : levels) {
+    for (std::size_t l = 0; l < levels.size(); ++l) {
+      const auto& level = levels[l];
       const std::string file = dir_.file(level.name + ".hdf5");
+      if (level.name != kLevelNames[l]) throw std::logic_error("odm collect: the levels' order");
       if (!fs::exists(file)) {
+        const auto started = Clock::now();
         data::Dataset d = level.make();
+        // The row before the file: a process killed between them leaves a row that a resume,
+        // seeing no file, drops and writes again.
+        log_phase(kPhaseFirstLevel + long(l), double(d.steps()), seconds_since(started), d.statistics.return_mean);
         data::write_d4rl(file, d);
         std::printf("wrote %s: %ld samples, %ld episodes\n", file.c_str(), long(d.steps()), long(d.episodes()));
         kill_point("after writing " + file);
@@ -334,7 +399,7 @@ class Collection {
       throw ValueError(p_.out + " already holds a collection; continue it with --resume " + p_.out +
                        ", replace it with --overwrite, or give another --out");
     if (has) {  // --overwrite: only what a collection writes
-      for (const char* f : {"pioneer", "minari", "collect.txt", "snapshots.csv", "summary.txt", "random.hdf5",
+      for (const char* f : {"pioneer", "minari", "collect.txt", "snapshots.csv", "summary.txt", "progress.csv", "random.hdf5",
                             "medium.hdf5", "medium-replay.hdf5", "expert.hdf5", "medium-expert.hdf5"})
         fs::remove_all(dir_.file(f));
     }
@@ -370,6 +435,7 @@ class Collection {
     return with_venv([&](auto& venv) -> long {
       rl::Ppo ppo(venv, policy_, config_, std::uint64_t(s_.seed));
       auto save = [&] {
+        log_->sync();
         io::Metadata meta = snapshot_metadata(ppo.timesteps());
         meta.emplace(run::kRunStateKey, run::save_run_state(ppo, venv));
         io::save_checkpoint<float>(ckpt, policy_, ppo.optimizer(), meta);
@@ -384,12 +450,15 @@ class Collection {
           if (it > ppo.iteration()) fs::remove(f);
         for (const auto& [st, f] : numbered_files(pd.path(), "snapshot-", ".safetensors"))
           if (st > ppo.timesteps()) fs::remove(f);
+        log_->resume(double(ppo.iteration()));
         std::printf("pioneer: continues from step %ld (%s)\n", ppo.timesteps(), ckpt.c_str());
       } else {
         for (const auto& [it, f] : numbered_files(pd.path(), "rollout-", ".bin")) fs::remove(f);
         for (const auto& [st, f] : numbered_files(pd.path(), "snapshot-", ".safetensors")) fs::remove(f);
         io::save_checkpoint<float>(pd.file(snapshot_name(0)), policy_, snapshot_metadata(0));  // random
+        log_->start();
       }
+      log_open_ = true;
       const long first = ppo.timesteps(), per = s_.envs * long(config_.steps_per_env);
       const long last = first + (s_.steps > first ? (s_.steps - first + per - 1) / per : 0) * per;
       std::printf("pioneer: PPO on %s to step %ld, %ld copies x %ld steps per iteration, %ld threads; "
@@ -402,6 +471,7 @@ class Collection {
         ppo.learn(s_.steps, [&](const rl::IterationStats& st) {
           write_rollout(pd.file(rollout_name(st.iteration)), recorder_.rollout());
           recorder_.clear();
+          log_->append(CollectRow{st});
           kill_point("pioneer iteration " + std::to_string(st.iteration));
           if (st.total_timesteps >= next_snapshot || st.total_timesteps >= s_.steps) {
             io::save_checkpoint<float>(pd.file(snapshot_name(st.total_timesteps)), policy_,
@@ -448,6 +518,8 @@ class Collection {
     std::vector<Evaluated> out;
     run::StopSignal stop;
     io::Progress progress(long(snaps.size()), "evaluate snapshots", 1.0);
+    const auto started = Clock::now();
+    double steps = 0;
     for (const auto& [step, file] : snaps) {
       if (stop.requested()) throw Stopped{stop.signal()};
       load_snapshot(step, policy, norm);
@@ -456,10 +528,20 @@ class Collection {
                                          ? rl::evaluate(norm, actor, p_.snapshot_episodes, seed, false)
                                          : rl::evaluate(raw, actor, p_.snapshot_episodes, seed, false);
       out.push_back({step, r.mean_return, r.std_return, r.mean_length});
+      steps += std::round(r.mean_length * double(p_.snapshot_episodes));
       progress.update(long(out.size()), {{"step", double(step)}, {"return", r.mean_return}});
     }
+    log_phase(kPhaseEvaluation, steps, seconds_since(started), out.back().return_mean);  // before the file: see run()
     io::write_file_atomically(csv, evaluations_text(out));
     return out;
+  }
+
+  void log_phase(long phase, double steps, double seconds, double return_mean) {
+    CollectRow r;
+    r.ppo.iteration = final_iteration_ + phase;
+    r.phase = phase, r.steps = steps, r.seconds = seconds, r.return_mean = return_mean;
+    log_->append(r);
+    log_->sync();
   }
 
   std::string pioneer_text(const std::string& level, const Evaluated& e, const std::string& how) const {
@@ -478,7 +560,9 @@ class Collection {
     load_snapshot(step, policy, norm);
     rl::GaussianActor<CollectPolicy> actor(policy, copies);
     const Index N = p_.level_steps;
-    data::Dataset d = empty_dataset(raw.morphology(), N);
+    const env::PhysicsSize ps = env::physics_size_of(raw);
+    data::Dataset d = empty_dataset(raw.morphology(), N, ps);
+    std::vector<double> scratch(std::size_t(ps.positions + ps.velocities));
     std::vector<Index> at(static_cast<std::size_t>(copies)), end(static_cast<std::size_t>(copies));
     for (Index c = 0, offset = 0; c < copies; ++c) {
       at[std::size_t(c)] = offset;
@@ -499,6 +583,10 @@ class Collection {
                 actions);
       rl::clip_to_bounds(raw.morphology(), actions);
       before = raw.flat_observations();  // same size: no allocation
+      if constexpr (env::VectorWithPhysicsState<env::VectorEnv<E>>)  // the states `before` was made in
+        for (Index c = 0; c < copies; ++c)
+          if (const Index row = at[std::size_t(c)]; row < end[std::size_t(c)])
+            env::physics_state_as_float(raw, c, scratch, d.qpos.row(row).data(), d.qvel.row(row).data());
       norm.step(actions);
       for (Index c = 0; c < copies; ++c) {
         Index& row = at[std::size_t(c)];
@@ -525,7 +613,7 @@ class Collection {
   // Every rollout the pioneer saw up to (and with) iteration m, each copy's in order.
   data::Dataset replay(long m, const Evaluated& medium) {
     const Index copies = s_.envs, T = config_.steps_per_env;
-    data::Dataset d = empty_dataset(raw_.morphology(), copies * T * Index(m));
+    data::Dataset d = empty_dataset(raw_.morphology(), copies * T * Index(m), env::physics_size_of(raw_));
     std::vector<Index> at(static_cast<std::size_t>(copies)), end(static_cast<std::size_t>(copies));
     for (Index c = 0; c < copies; ++c) at[std::size_t(c)] = c * T * Index(m), end[std::size_t(c)] = (c + 1) * T * Index(m);
     io::Progress progress(m, "level medium-replay", 1.0);
@@ -544,7 +632,11 @@ class Collection {
   // D4RL's medium-expert: medium's rows, then expert's.
   data::Dataset concatenate() {
     const data::Dataset a = data::read_d4rl(dir_.file("medium.hdf5")), b = data::read_d4rl(dir_.file("expert.hdf5"));
-    data::Dataset d = empty_dataset(a.body, a.steps() + b.steps());
+    if (a.qpos.cols() != b.qpos.cols() || a.qvel.cols() != b.qvel.cols())  // written by two versions of odm
+      throw ValueError(dir_.file("medium.hdf5") + " holds physics states of widths " + std::to_string(a.qpos.cols()) +
+                       ", " + std::to_string(a.qvel.cols()) + " and expert.hdf5 of " + std::to_string(b.qpos.cols()) +
+                       ", " + std::to_string(b.qvel.cols()) + "; remove both to collect them again");
+    data::Dataset d = empty_dataset(a.body, a.steps() + b.steps(), {a.qpos.cols(), a.qvel.cols()});
     auto put = [&](const data::Dataset& x, Index at) {
       d.observations.middleRows(at, x.steps()) = x.observations;
       d.actions.middleRows(at, x.steps()) = x.actions;
@@ -552,6 +644,8 @@ class Collection {
       d.rewards.segment(at, x.steps()) = x.rewards;
       std::copy(x.terminals.begin(), x.terminals.end(), d.terminals.begin() + at);
       std::copy(x.timeouts.begin(), x.timeouts.end(), d.timeouts.begin() + at);
+      if (d.qpos.rows() > 0) d.qpos.middleRows(at, x.steps()) = x.qpos;
+      if (d.qvel.rows() > 0) d.qvel.middleRows(at, x.steps()) = x.qvel;
     };
     put(a, 0);
     put(b, a.steps());
@@ -600,6 +694,9 @@ class Collection {
   CollectPolicy policy_;
   run::RunDirectory dir_;
   std::optional<run::RunDirectory> pioneer_dir_;
+  std::optional<run::ProgressLog<CollectRow>> log_;
+  bool log_open_ = false;     // started or resumed by this process
+  long final_iteration_ = 0;  // the pioneer's last iteration: phase rows are keyed after it
 };
 
 const char* kCollectUsage =
@@ -752,6 +849,11 @@ int dataset_command(int argc, char** argv) {
   std::printf("pioneer: %s\n", d.pioneer.empty() ? "(not recorded)" : d.pioneer.c_str());
   std::printf("samples: %ld\nepisodes: %ld\nreturn: %s\nlength: %s\n", long(d.steps()), long(s.episodes),
               mean_std(s.return_mean, s.return_std).c_str(), mean_std(s.length_mean, s.length_std).c_str());
+  if (d.qpos.rows() > 0 || d.qvel.rows() > 0)
+    std::printf("infos: qpos %ld x %ld, qvel %ld x %ld (the physics state of each observation)\n", long(d.qpos.rows()),
+                long(d.qpos.cols()), long(d.qvel.rows()), long(d.qvel.cols()));
+  else
+    std::printf("infos: none (no physics states)\n");
   std::printf("digest: %016llx (FNV-1a of observations, actions, rewards, terminals, timeouts, next_observations)\n",
               static_cast<unsigned long long>(digest(d)));
   return 0;
