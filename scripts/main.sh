@@ -2,7 +2,8 @@
 # The README's main job: ODM's whole pipeline in a quick form (issue 16 point 7; docs/design/0036).
 #   1. collect  small pioneer sets (odm collect: a PPO pioneer, then D4RL's five levels) on
 #               hopper and walker2d
-#   2. pretrain a small ODM on their ten datasets, walker2d's stage then hopper's (odm pretrain)
+#   2. pretrain a small ODM on them, walker2d's stage (its five levels) then hopper's (expert,
+#               medium-expert, medium) (odm pretrain)
 #   3. on hopper, at one environment-step budget: finetune ODM from the pretrained model, ODM
 #               wo pretrain (the same command from scratch) and PPO-MLP (odm train)
 #   4. evaluate each (odm eval, deterministic) and print one table with every phase's wall time
@@ -74,10 +75,12 @@ load() { cut -d' ' -f1 /proc/loadavg; }
 phase() {  # phase NAME FUNCTION: runs FUNCTION once into OUT/NAME.log; OUT/NAME.done records it
   local name="$1" fn="$2" done="$out/$1.done" log="$out/$1.log"
   if [ -f "$done" ]; then echo "[$(stamp)] $name: done earlier ($(cat "$done"))"; return 0; fi
+  [ -z "${stopped:-}" ] || return 1  # a stop came between phases
   echo "$name" > "$out/lane-${lane}.now"
   echo "[$(stamp)] $name: started (log $log)"
   local l0 rc=0 TIMEFORMAT='%R %U %S'; l0=$(load)
-  { time "$fn" >> "$log" 2>&1; } 2> "$out/$name.time" || rc=$?
+  # one line per run of the phase (a stopped one continues on a rerun): wall, user, sys seconds
+  { time "$fn" >> "$log" 2>&1; } 2>> "$out/$name.time" || rc=$?
   if [ "$rc" -ne 0 ]; then
     rm -f "$out/lane-${lane}.now"
     echo "[$(stamp)] $name: stopped (status $rc); the end of $log:" >&2
@@ -85,7 +88,8 @@ phase() {  # phase NAME FUNCTION: runs FUNCTION once into OUT/NAME.log; OUT/NAME
     return 1
   fi
   # wall and CPU (user + sys) seconds: on a shared machine the CPU time is what an idle one needs
-  awk -v l0="$l0" -v l1="$(load)" '{ printf "%.0f s (CPU %.0f s), load %s -> %s\n", $1, $2 + $3, l0, l1 }' \
+  awk -v l0="$l0" -v l1="$(load)" 'NF == 3 { w += $1; c += $2 + $3; n++ }
+    END { runs = ""; if (n > 1) runs = ", " n " runs"; printf "%.0f s (CPU %.0f s%s), load %s -> %s\n", w, c, runs, l0, l1 }' \
     "$out/$name.time" > "$done"
   rm -f "$out/lane-${lane}.now"
   echo "[$(stamp)] $name: done in $(cat "$done")"
@@ -118,7 +122,11 @@ pretrain() {  # walker2d's stage, then hopper's: the finetuning body last, so no
     for stage in walker2d hopper; do
       echo "[stage $stage]"
       if [ "$stage" = hopper ]; then echo "budget = $stage_hopper"; else echo "budget = $stage_walker"; fi
-      for level in expert medium-expert medium medium-replay random; do
+      # hopper, the finetuning body: its three better levels only (docs/design/0036: with random
+      # and medium-replay in its stage the pretrained hopper fell at once in one of two probes)
+      levels="expert medium-expert medium medium-replay random"
+      [ "$stage" = hopper ] && levels="expert medium-expert medium"
+      for level in $levels; do
         echo "dataset = pioneers/$stage/$level.hdf5 $level"
       done
     done
@@ -158,9 +166,11 @@ evaluate() {  # one deterministic evaluation per checkpoint, the same seeds for 
   cat "$out/pretrain/eval.txt"
 }
 
-lane_a() { lane=A; phase collect-hopper collect_hopper && phase collect-walker2d collect_walker2d &&
+# A lane's shell waits for its command on a stop signal (the command saves and exits), so the
+# phase's time line is still written; then the lane ends.
+lane_a() { lane=A; trap 'stopped=1' INT TERM HUP; phase collect-hopper collect_hopper && phase collect-walker2d collect_walker2d &&
            phase pretrain pretrain && phase finetune-odm finetune_odm; }
-lane_b() { lane=B; phase finetune-wo-pretrain finetune_wo_pretrain && phase ppo-mlp ppo_mlp; }
+lane_b() { lane=B; trap 'stopped=1' INT TERM HUP; phase finetune-wo-pretrain finetune_wo_pretrain && phase ppo-mlp ppo_mlp; }
 
 # The lanes run in process groups of their own (job control), so a signal here reaches both whole.
 set -m
@@ -200,7 +210,7 @@ phase evaluate evaluate
 # The table. odm eval prints "..., N episodes (deterministic): return M +- S, length L +- D".
 ret() { sed -n 's/.*: return \([-0-9.e+]*\) +- \([0-9.e+]*\), length \([0-9.e+]*\).*/\1 +- \2 (length \3)/p' "$1" | tail -n 1; }
 start_ret() { sed -n 's/^evaluation at step 0 ([0-9]* episodes, deterministic): return \([-0-9.e+]*\) +- \([0-9.e+]*\).*/\1 +- \2/p' "$1" | head -n 1; }
-wall() { cut -d, -f1 "$out/$1.done"; }  # "W s (CPU C s)"
+wall() { sed 's/, load .*//' "$out/$1.done"; }  # "W s (CPU C s[, N runs])"
 {
   echo
   echo "ODM quick pipeline on hopper, seed $seed: $steps finetuning steps each, $episodes deterministic episodes (odm eval)"
@@ -216,9 +226,9 @@ wall() { cut -d, -f1 "$out/$1.done"; }  # "W s (CPU C s)"
   for p in collect-hopper collect-walker2d pretrain finetune-odm finetune-wo-pretrain ppo-mlp evaluate; do
     echo "  $p: $(cat "$out/$p.done")"
   done
-  cpu() { local t=0 p; for p in "$@"; do t=$(awk -v t="$t" '{ print t + $2 + $3 }' "$out/$p.time"); done; echo "$t"; }
+  cpu() { local t=0 p; for p in "$@"; do t=$(awk -v t="$t" 'NF == 3 { t += $2 + $3 } END { print t }' "$out/$p.time"); done; echo "$t"; }
   a=$(cpu collect-hopper collect-walker2d pretrain finetune-odm); b=$(cpu finetune-wo-pretrain ppo-mlp); e=$(cpu evaluate)
   awk -v a="$a" -v b="$b" -v e="$e" 'BEGIN { m = a > b ? a : b;
     printf "CPU time: lane A %.0f s, lane B %.0f s, evaluation %.0f s; on 2 idle cores about %.0f s (the longer lane, then the evaluation)\n", a, b, e, m + e }'
-  echo "this invocation: $(( $(date +%s) - start )) s (the phases' wall times are of their first run)"
+  echo "this invocation: $(( $(date +%s) - start )) s (a phase's times add up all its runs)"
 } | tee "$out/table.md"
