@@ -159,7 +159,10 @@ ppo_mlp() {  # odm train with hopper's shipped settings (SB3's PPO), at the same
 evaluate() {  # one deterministic evaluation per checkpoint, the same seeds for each
   for run in odm wo-pretrain ppo-mlp; do
     "$odm" eval --checkpoint "$out/$run/checkpoint.safetensors" --episodes "$episodes" > "$out/$run/eval.txt"
-    cat "$out/$run/eval.txt"
+    # sampled actions too: a finetuned ODM's sampled policy can score far from its mean action's
+    "$odm" eval --checkpoint "$out/$run/checkpoint.safetensors" --episodes "$episodes" --stochastic \
+      > "$out/$run/eval-stochastic.txt"
+    cat "$out/$run/eval.txt" "$out/$run/eval-stochastic.txt"
   done
   "$odm" eval --checkpoint "$out/pretrain/checkpoint.safetensors" --body hopper --episodes "$episodes" \
     > "$out/pretrain/eval.txt"
@@ -187,7 +190,8 @@ stop() {
 trap stop INT TERM HUP
 
 # A progress line every 20 s: each running phase's newest log line.
-last_line() { tail -c 2000 "$1" 2>/dev/null | tr '\r' '\n' | grep -v '^\s*$' | tail -n 1 | cut -c1-110; }
+# (never fails: under set -e and pipefail an empty log, grep selecting nothing, must not end the job)
+last_line() { { tail -c 2000 "$1" 2>/dev/null | tr '\r' '\n' | grep -v '^\s*$' | tail -n 1 | cut -c1-110; } || true; }
 while kill -0 "$pid_a" 2>/dev/null || kill -0 "$pid_b" 2>/dev/null; do
   for _ in $(seq 20); do
     sleep 1
@@ -213,14 +217,14 @@ start_ret() { sed -n 's/^evaluation at step 0 ([0-9]* episodes, deterministic): 
 wall() { sed 's/, load .*//' "$out/$1.done"; }  # "W s (CPU C s[, N runs])"
 {
   echo
-  echo "ODM quick pipeline on hopper, seed $seed: $steps finetuning steps each, $episodes deterministic episodes (odm eval)"
+  echo "ODM quick pipeline on hopper, seed $seed: $steps finetuning steps each, $episodes deterministic episodes (odm eval; sampled actions: --stochastic)"
   echo
-  echo "| run | return after $steps steps | at step 0 (finetune's evaluation) | wall time |"
-  echo "|---|---|---|---|"
-  echo "| ODM (pretrained, then finetuned) | $(ret "$out/odm/eval.txt") | $(start_ret "$out/finetune-odm.log") | $(wall finetune-odm) |"
-  echo "| ODM wo pretrain | $(ret "$out/wo-pretrain/eval.txt") | $(start_ret "$out/finetune-wo-pretrain.log") | $(wall finetune-wo-pretrain) |"
-  echo "| PPO-MLP | $(ret "$out/ppo-mlp/eval.txt") | | $(wall ppo-mlp) |"
-  echo "| (ODM pretrained, wo finetune) | $(ret "$out/pretrain/eval.txt") | | |"
+  echo "| run | return after $steps steps | sampled actions | at step 0 (finetune's evaluation) | wall time |"
+  echo "|---|---|---|---|---|"
+  echo "| ODM (pretrained, then finetuned) | $(ret "$out/odm/eval.txt") | $(ret "$out/odm/eval-stochastic.txt") | $(start_ret "$out/finetune-odm.log") | $(wall finetune-odm) |"
+  echo "| ODM wo pretrain | $(ret "$out/wo-pretrain/eval.txt") | $(ret "$out/wo-pretrain/eval-stochastic.txt") | $(start_ret "$out/finetune-wo-pretrain.log") | $(wall finetune-wo-pretrain) |"
+  echo "| PPO-MLP | $(ret "$out/ppo-mlp/eval.txt") | $(ret "$out/ppo-mlp/eval-stochastic.txt") | | $(wall ppo-mlp) |"
+  echo "| (ODM pretrained, wo finetune) | $(ret "$out/pretrain/eval.txt") | | | |"
   echo
   echo "phases (wall time, load average at start -> end; lanes A and B ran side by side):"
   for p in collect-hopper collect-walker2d pretrain finetune-odm finetune-wo-pretrain ppo-mlp evaluate; do

@@ -29,6 +29,8 @@ done
 # every row has a return (a number +- a number), the finetuned ones their step-0 evaluation too
 [ "$(grep -cE '^\| [^|]+ \| -?[0-9.]+ \+- [0-9.]+ \(length [0-9.]+\) \|' "$dir/run/table.md")" -eq 4 ] ||
   { cat "$dir/run/table.md"; echo "a row lacks its return"; exit 1; }
+[ "$(grep -cE '\(length [0-9.]+\) \| -?[0-9.]+ \+- [0-9.]+ \(length [0-9.]+\) \|' "$dir/run/table.md")" -eq 3 ] ||
+  { cat "$dir/run/table.md"; echo "a trained row lacks its sampled-action return"; exit 1; }
 [ "$(grep -cE '\| -?[0-9.]+ \+- [0-9.]+ \| [0-9]+ s \(CPU' "$dir/run/table.md")" -eq 2 ] ||
   { cat "$dir/run/table.md"; echo "the finetuned rows lack their step-0 evaluation or wall time"; exit 1; }
 
