@@ -627,14 +627,14 @@ if(TARGET odm_hdf5)
             $<TARGET_FILE:pretrain_fixture_datasets>)
   set_tests_properties(trainer.finetune_end_to_end PROPERTIES TIMEOUT 300)
   # scripts/main.sh (the README's main job) at QUICK=tiny sizes: the pipeline's plumbing, a stop
-  # and its continuation, reruns skipping finished phases (about 15 s). Not under the sanitizers:
+  # and its continuation, reruns skipping finished phases (about 10 s of CPU). Not under the sanitizers:
   # what it adds is the script's, and each command it runs has its own sanitized test.
   if(TARGET odm_mujoco AND NOT ODM_SANITIZED)
     add_test(NAME trainer.main_job_plumbing
       COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/main_job_plumbing.sh $<TARGET_FILE:odm_trainer>
               ${CMAKE_CURRENT_BINARY_DIR}/main_job_plumbing_out)
     set_tests_properties(trainer.main_job_plumbing PROPERTIES
-      PASS_REGULAR_EXPRESSION "main job plumbing: ok" TIMEOUT 300 PROCESSORS 2)
+      PASS_REGULAR_EXPRESSION "main job plumbing: ok" TIMEOUT 300)
   endif()
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
