@@ -531,7 +531,7 @@ endif()
 
 # The ODM model (issue 13): small executables, the model's TUs compile slowly.
 odm_test_group(model_tests FILES model_gradient_test model_masking_test model_bodies_test model_acting_test
-  rl_odm_policy_test rl_windowed_actor_test BATCH 3 LIBS Threads::Threads)
+  rl_odm_policy_test rl_windowed_actor_test rl_odm_multibody_test BATCH 3 LIBS Threads::Threads)
 add_executable(model_golden_dump model_golden_dump.cpp)
 target_include_directories(model_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(model_golden_dump PRIVATE odm::odm odm_warnings)

@@ -63,6 +63,45 @@ struct PaddedLayout {
     return mo;
   }
 
+  // One body as the layout holds it: K tokens of n features and m slots and the layout's x, its
+  // own cells present (the first tokens), the rest absent; flat order its cells then x. What a
+  // policy over the layout reads a sample of that body as (a Unimal body of the 12 x 52 x 2
+  // layout with its own exteroception comes out as its own morphology).
+  Morphology body_morphology(const Morphology& body) const {
+    validate();
+    if (body.obs_per_joint != features || body.act_per_joint > slots)
+      throw ValueError("odm::env::PaddedLayout::body_morphology: body '" + body.name + "' has n " +
+                       std::to_string(body.obs_per_joint) + ", m " + std::to_string(body.act_per_joint) +
+                       "; the layout n " + std::to_string(features) + ", m " + std::to_string(slots));
+    Morphology mo;
+    mo.name = body.name;
+    mo.joints = tokens, mo.obs_per_joint = features, mo.act_per_joint = slots, mo.extero = extero;
+    mo.obs_mask = RowMatrix<bool>::Constant(tokens, features, false);
+    mo.act_mask = RowMatrix<bool>::Constant(tokens, slots, false);
+    for (Index k = 0; k < tokens; ++k) {
+      const bool own = k < body.joints;
+      if (own) {
+        mo.obs_mask.row(k) = body.obs_mask.row(k);
+        mo.act_mask.row(k).head(body.act_per_joint) = body.act_mask.row(k);
+      }
+      const Index parent = own ? body.parent[std::size_t(k)] : -1;
+      mo.parent.push_back(parent < tokens ? parent : -1);
+      mo.joint_names.push_back(own ? body.joint_names[std::size_t(k)] : "padding/" + std::to_string(k));
+    }
+    for (Index k = tokens; k < body.joints; ++k)
+      if (body.obs_mask.row(k).any() || body.act_mask.row(k).any())
+        throw ValueError("odm::env::PaddedLayout::body_morphology: body '" + body.name + "' has cells in token " +
+                         std::to_string(k) + ", beyond the layout's " + std::to_string(tokens));
+    for (Index k = 0; k < tokens; ++k)
+      for (Index c = 0; c < features; ++c)
+        if (mo.obs_mask(k, c)) mo.flat_obs.push_back({FlatObsEntry::Source::joint, k, c});
+    for (Index e = 0; e < extero; ++e) mo.flat_obs.push_back({FlatObsEntry::Source::extero, -1, e});
+    mo.flat_action = body.flat_action;
+    mo.action_low = body.action_low, mo.action_high = body.action_high;
+    mo.validate();
+    return mo;
+  }
+
   // The layout a padded Morphology was made from (a policy given only the environment's
   // morphology recovers it); K m and K n + x + K + K m must fit.
   static PaddedLayout of(const Morphology& mo) {

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "odm/env/morphology.hpp"
+#include "odm/env/padded_layout.hpp"
 #include "odm/nn/embedding.hpp"
 #include "odm/nn/mlp.hpp"
 #include "odm/nn/parameters.hpp"
@@ -50,6 +51,12 @@ struct BodyFamily {
 // "unimal" for every Unimal body).
 inline BodyFamily family_of(const env::Morphology& m, std::string family_name) {
   return {std::move(family_name), m.joints, m.obs_per_joint, m.act_per_joint, m.extero};
+}
+
+// The family of bodies in one padded layout (env::MultiBodyEnv): its K, n, m and x (the flags
+// that follow x in the observation are no exteroception).
+inline BodyFamily family_of(const env::PaddedLayout& l, std::string family_name) {
+  return {std::move(family_name), l.tokens, l.features, l.slots, l.extero};
 }
 
 // Widths of an MLP: in, hidden..., out.

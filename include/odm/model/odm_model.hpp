@@ -18,7 +18,10 @@
 // what the paper leaves open are in docs/design/0044 and 0045.
 //
 // build() adds one body's network for B windows of T steps to a graph; only that body's modules
-// and the backbone enter it, so a backward touches nothing of another body (0040).
+// and the backbone enter it, so a backward touches nothing of another body (0040). A network may
+// serve several morphologies of one family at once (bodies in one padded layout, docs/design/
+// 0068): each sample names its own (ModelBatch::morphology_of), and its masks (padded joints as
+// keys, cells zeroed and left out of the heads) and its prompt are that morphology's.
 #pragma once
 
 #include <algorithm>
@@ -67,6 +70,19 @@ struct ModelBatch {
   Eigen::Ref<const RowMatrix<S>> previous_actions;  // (B T K) x m, row h holds a_{h-1}
   Eigen::Ref<const RowMatrix<bool>> valid;          // B x T, a suffix of each row; h = T-1 valid
   Eigen::Ref<const RowMatrix<Index>> timesteps;     // B x T, step of its episode (>= 0 where valid)
+  // B entries: which of the network's morphologies each sample is (null: the first; a network
+  // of several morphologies needs it).
+  const Index* morphology_of = nullptr;
+};
+
+// The masks a step's morphology gives its encoding, for `rows` steps: padded joints as keys of
+// Enc_M and zeroed after it, and the cells the heads keep. With one morphology the cells are one
+// row for all; with several, one row per step.
+template <class S>
+struct StepMasks {
+  ad::Mask obs_keys, act_keys;         // rows x K
+  ad::Var<S> obs_present, act_present;  // (rows K) x 1, 0/1
+  ad::Var<S> state_cells, action_cells; // 1 or rows x (K n + x), 1 or rows x K m, 0/1
 };
 
 // Which rows the heads are computed for.
@@ -80,7 +96,12 @@ template <class S>
 struct OdmNetwork {
   Index batch = 0, window = 0, body = -1, sequence = 0;  // B, T, family index, tokens a window
   HeadRows head_rows = HeadRows::all_steps;
-  const env::Morphology* morphology = nullptr;
+  const env::Morphology* morphology = nullptr;             // the first of morphologies
+  std::vector<const env::Morphology*> morphologies;         // what a sample may be (one: constants)
+  std::vector<Index> sample_morphology;                     // B: set_inputs' morphology_of
+  StepMasks<S> masks;                                       // per step with several morphologies
+  ad::Indices prompt_of_sample;                             // B, with several morphologies
+  ad::Var<S> action_cells;                                  // 1 x K m, or per head row
   ad::Var<S> observations, exteroception, previous_actions;  // data
   ad::Mask time_keys;                                         // B x sequence
   ad::Indices state_timesteps, action_timesteps;              // B T
@@ -168,9 +189,19 @@ class OdmModel {
   // Adds the network of body `morphology` (of family `family`) for B windows of `window` steps.
   OdmNetwork<S> build(ad::Graph<S>& g, const std::string& family, const env::Morphology& morphology,
                       Index batch, Index window, HeadRows head_rows = HeadRows::all_steps) const {
+    return build(g, family, std::vector<const env::Morphology*>{&morphology}, batch, window, head_rows);
+  }
+  // The same for samples of several morphologies of the family (they must outlive the network);
+  // set_inputs then takes each sample's (ModelBatch::morphology_of).
+  OdmNetwork<S> build(ad::Graph<S>& g, const std::string& family,
+                      const std::vector<const env::Morphology*>& morphologies, Index batch,
+                      Index window, HeadRows head_rows = HeadRows::all_steps) const {
     const Index fi = require(family);
     const BodyModules<S>& body = bodies_[std::size_t(fi)];
-    check_fits(body.family, morphology);
+    if (morphologies.empty()) throw ValueError("odm::model::OdmModel::build: no morphology given");
+    for (const env::Morphology* m : morphologies) check_fits(body.family, *m);
+    const env::Morphology& morphology = *morphologies.front();
+    const bool per_sample = morphologies.size() > 1;
     if (batch < 1 || window < 1)
       throw ValueError("odm::model::OdmModel::build: batch and window must be >= 1 (got " +
                        std::to_string(batch) + ", " + std::to_string(window) + ")");
@@ -183,10 +214,13 @@ class OdmModel {
     OdmNetwork<S> net;
     net.batch = B, net.window = T, net.body = fi, net.head_rows = head_rows;
     net.morphology = &morphology;
+    net.morphologies = morphologies;
+    net.sample_morphology.assign(std::size_t(B), 0);
     net.sequence = interleaved ? p + 1 + 2 * T : p + T;
     const Index L = net.sequence;
 
-    const StepTokens tokens = encode_steps(g, body, morphology, BT);
+    const StepTokens tokens = encode_steps(g, body, morphology, BT, per_sample);
+    net.masks = tokens.masks;
     net.observations = tokens.observations;
     net.exteroception = tokens.exteroception;
     net.previous_actions = tokens.previous_actions;
@@ -194,7 +228,7 @@ class OdmModel {
     net.action_timesteps = g.indices(BT);
     auto s_tok = g.let(tokens.state + timestep_(net.state_timesteps));
     auto a_tok = g.let(tokens.action + timestep_(net.action_timesteps));
-    const ad::Var<S> seq = assemble_sequence(g, morphology, a_tok, s_tok, B, T);
+    const ad::Var<S> seq = assemble_sequence(g, morphologies, a_tok, s_tok, B, T, &net.prompt_of_sample);
     net.time_keys = g.mask(B, L);
     auto out = time_model_(g, seq, nn::AttentionContext{B, true, net.time_keys});
 
@@ -210,24 +244,33 @@ class OdmModel {
     if (refine_action_)
       a_hat = g.let(a_hat + (*refine_action_)(a_hat, tokens.o_z, tokens.joints_obs));
     ad::Var<S> v_lat = h_state;
+    net.action_cells = tokens.masks.action_cells;
     if (head_rows == HeadRows::last_step) {
       ad::Indices last = g.indices(B);
       for (Index b = 0; b < B; ++b) last.mutable_data()[b] = b * T + T - 1;
       a_hat = g.let(ad::gather_rows(a_hat, last));
       v_lat = g.let(ad::gather_rows(v_lat, last));
+      if (per_sample) net.action_cells = g.let(ad::gather_rows(tokens.masks.action_cells, last));
     }
     const Index R = a_hat.rows();
-    net.action_mean = g.let(ad::mul(body.proj_a(g, a_hat), ad::broadcast_rows(tokens.action_cells, R)),
-                            "action_mean");
+    if (per_sample)
+      net.action_mean = g.let(ad::mul(body.proj_a(g, a_hat), net.action_cells), "action_mean");
+    else
+      net.action_mean = g.let(
+          ad::mul(body.proj_a(g, a_hat), ad::broadcast_rows(tokens.masks.action_cells, R)), "action_mean");
     net.value = body.proj_v(g, v_lat);
     net.log_std = body.log_std.var();
     if (head_rows == HeadRows::all_steps) {
       ad::Var<S> s_hat = interleaved ? g.let(ad::gather_rows(out, at_action)) : h_state;
       if (refine_state_)
         s_hat = g.let(s_hat + (*refine_state_)(s_hat, tokens.a_z, tokens.joints_act));
-      net.state_prediction =
-          g.let(ad::mul(body.proj_s(g, s_hat), ad::broadcast_rows(tokens.state_cells, BT)),
-                "state_prediction");
+      if (per_sample)
+        net.state_prediction =
+            g.let(ad::mul(body.proj_s(g, s_hat), tokens.masks.state_cells), "state_prediction");
+      else
+        net.state_prediction =
+            g.let(ad::mul(body.proj_s(g, s_hat), ad::broadcast_rows(tokens.masks.state_cells, BT)),
+                  "state_prediction");
     }
     return net;
   }
@@ -238,7 +281,16 @@ class OdmModel {
   void set_inputs(OdmNetwork<S>& net, const ModelBatch<S>& in) const {
     auto ext = net.exteroception.valid() ? net.exteroception.value()
                                          : ad::MatrixMap<S>(nullptr, net.batch * net.window, 0);
-    write_batch(bodies_[std::size_t(net.body)].family, *net.morphology, in, net.batch, net.window,
+    if (net.morphologies.size() > 1) {
+      read_morphologies(net.morphologies, in, net.batch, net.sample_morphology.data(), "set_inputs");
+      for (Index b = 0; b < net.batch; ++b) {
+        const env::Morphology& mo = *net.morphologies[std::size_t(net.sample_morphology[std::size_t(b)])];
+        for (Index h = 0; h < net.window; ++h) write_step_masks(net.masks, b * net.window + h, mo);
+        if (prompt_) net.prompt_of_sample.mutable_data()[b] = net.sample_morphology[std::size_t(b)];
+      }
+    }
+    write_batch(bodies_[std::size_t(net.body)].family, net.morphologies, net.sample_morphology.data(),
+                in, net.batch, net.window,
                 net.observations.value(), ext, net.previous_actions.value(),
                 net.state_timesteps.mutable_data(), net.action_timesteps.mutable_data(),
                 net.time_keys.mutable_data(), "set_inputs");
@@ -250,16 +302,58 @@ class OdmModel {
 
   // set_inputs' checks and zeroing, into storage of the network's shapes: obs (B T K) x n, ext
   // (B T) x x, act (B T K) x m, timesteps B T each, keys B x sequence. Allocates nothing.
+  // Each sample's morphology (of several) from in.morphology_of into `which` (B entries).
+  static void read_morphologies(const std::vector<const env::Morphology*>& morphologies,
+                                const ModelBatch<S>& in, Index B, Index* which, const char* caller) {
+    if (in.morphology_of == nullptr)
+      throw UsageError(std::string("odm::model::OdmModel::") + caller + ": the network serves " +
+                       std::to_string(morphologies.size()) + " morphologies; the batch must say " +
+                       "which each sample is (ModelBatch::morphology_of)");
+    for (Index b = 0; b < B; ++b) {
+      const Index i = in.morphology_of[b];
+      if (i < 0 || i >= Index(morphologies.size()))
+        throw ValueError(std::string("odm::model::OdmModel::") + caller + ": sample " +
+                         std::to_string(b) + "'s morphology " + std::to_string(i) +
+                         " is out of range [0, " + std::to_string(morphologies.size()) + ")");
+      which[b] = i;
+    }
+  }
+
+  // Row r's masks (of the steps a StepMasks covers) as morphology mo gives them.
+  static void write_step_masks(const StepMasks<S>& t, Index r, const env::Morphology& mo) {
+    const Index K = mo.joints, n = mo.obs_per_joint, m = mo.act_per_joint;
+    bool* ok = t.obs_keys.mutable_data() + r * K;
+    bool* ak = t.act_keys.mutable_data() + r * K;
+    auto op = t.obs_present.value();
+    auto ap = t.act_present.value();
+    for (Index k = 0; k < K; ++k) {
+      ok[k] = mo.obs_mask.row(k).any();
+      ak[k] = mo.act_mask.row(k).any();
+      op(r * K + k, 0) = ok[k] ? S(1) : S(0);
+      ap(r * K + k, 0) = ak[k] ? S(1) : S(0);
+    }
+    auto sc = t.state_cells.value();
+    auto ac = t.action_cells.value();
+    const Index c = sc.rows() > 1 ? r : 0;
+    for (Index k = 0; k < K; ++k) {
+      for (Index f = 0; f < n; ++f) sc(c, k * n + f) = mo.obs_mask(k, f) ? S(1) : S(0);
+      for (Index s = 0; s < m; ++s) ac(c, k * m + s) = mo.act_mask(k, s) ? S(1) : S(0);
+    }
+    for (Index x = 0; x < mo.extero; ++x) sc(c, K * n + x) = S(1);
+  }
+
   template <class O, class X, class A>
-  void write_batch(const BodyFamily& f, const env::Morphology& mo, const ModelBatch<S>& in,
-                   Index B, Index T, O&& obs, X&& ext, A&& act, Index* state_timesteps,
-                   Index* action_timesteps, bool* keys, const char* caller) const {
+  void write_batch(const BodyFamily& f, const std::vector<const env::Morphology*>& morphologies,
+                   const Index* which, const ModelBatch<S>& in, Index B, Index T, O&& obs, X&& ext,
+                   A&& act, Index* state_timesteps, Index* action_timesteps, bool* keys,
+                   const char* caller) const {
+    const env::Morphology& first = *morphologies.front();
     const Index K = f.joints, BT = B * T;
     const Index n = f.obs_per_joint, m = f.act_per_joint;
     auto check = [&](const char* what, Index rows, Index cols, Index want_rows, Index want_cols) {
       if (rows != want_rows || cols != want_cols)
         throw ShapeError(std::string("odm::model::OdmModel::") + caller + ": " + what + " is " +
-                         shape_string(rows, cols) + ", body '" + mo.name + "' (family '" + f.name +
+                         shape_string(rows, cols) + ", body '" + first.name + "' (family '" + f.name +
                          "', B " + std::to_string(B) + ", T " + std::to_string(T) + ") needs " +
                          shape_string(want_rows, want_cols));
     };
@@ -273,6 +367,7 @@ class OdmModel {
     const Index p = prompt_ ? 1 : 0, L = interleaved ? p + 1 + 2 * T : p + T;
     const Index last_bucket = config_.timestep_buckets - 1;
     for (Index b = 0; b < B; ++b) {
+      const env::Morphology& mo = *morphologies[std::size_t(which ? which[b] : 0)];
       for (Index h = 0; h < T; ++h) {
         const Index r = b * T + h;
         const bool valid = in.valid(b, h);
@@ -314,10 +409,12 @@ class OdmModel {
     ad::Var<S> o_z, a_z;                 // encoded joints, (rows K) x e, padded joints 0
     ad::Var<S> state, action;            // s^p, a^p without timestep, rows x e
     nn::AttentionContext joints_obs, joints_act;
-    ad::Var<S> state_cells, action_cells;  // 1 x (K n + x), 1 x K m: the body's cell masks
+    StepMasks<S> masks;                  // set from `morphology` for every row
   };
+  // per_sample: the cell masks get a row per step (several morphologies), else one.
   StepTokens encode_steps(ad::Graph<S>& g, const BodyModules<S>& body,
-                          const env::Morphology& morphology, Index rows) const {
+                          const env::Morphology& morphology, Index rows,
+                          bool per_sample = false) const {
     const Index e = config_.width, K = body.family.joints;
     StepTokens t;
     t.observations = g.input(rows * K, body.family.obs_per_joint, ad::GradMode::none, "observations");
@@ -325,29 +422,18 @@ class OdmModel {
       t.exteroception = g.input(rows, body.family.extero, ad::GradMode::none, "exteroception");
     t.previous_actions =
         g.input(rows * K, body.family.act_per_joint, ad::GradMode::none, "previous_actions");
-    ad::Mask obs_keys = g.mask(rows, K), act_keys = g.mask(rows, K);
-    auto obs_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_observations");
-    auto act_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_actions");
-    t.state_cells = g.input(1, body.family.state_width(), ad::GradMode::none, "state_cells");
-    t.action_cells = g.input(1, body.family.action_width(), ad::GradMode::none, "action_cells");
-    {
-      RowMatrix<bool> ok(rows, K), ak(rows, K);
-      for (Index k = 0; k < K; ++k) {
-        ok.col(k).setConstant(morphology.obs_mask.row(k).any());
-        ak.col(k).setConstant(morphology.act_mask.row(k).any());
-      }
-      obs_keys.assign(ok), act_keys.assign(ak);
-      for (Index r = 0; r < rows * K; ++r) {
-        obs_present.value()(r, 0) = ok(0, r % K) ? S(1) : S(0);
-        act_present.value()(r, 0) = ak(0, r % K) ? S(1) : S(0);
-      }
-      const Index n = body.family.obs_per_joint, m = body.family.act_per_joint;
-      for (Index k = 0; k < K; ++k) {
-        for (Index f = 0; f < n; ++f) t.state_cells.value()(0, k * n + f) = morphology.obs_mask(k, f);
-        for (Index s = 0; s < m; ++s) t.action_cells.value()(0, k * m + s) = morphology.act_mask(k, s);
-      }
-      for (Index x = 0; x < body.family.extero; ++x) t.state_cells.value()(0, K * n + x) = S(1);
-    }
+    StepMasks<S>& mk = t.masks;
+    mk.obs_keys = g.mask(rows, K), mk.act_keys = g.mask(rows, K);
+    mk.obs_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_observations");
+    mk.act_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_actions");
+    const Index cell_rows = per_sample ? rows : 1;
+    mk.state_cells = g.input(cell_rows, body.family.state_width(), ad::GradMode::none, "state_cells");
+    mk.action_cells = g.input(cell_rows, body.family.action_width(), ad::GradMode::none, "action_cells");
+    for (Index r = 0; r < rows; ++r) write_step_masks(mk, r, morphology);
+    const auto& obs_keys = mk.obs_keys;
+    const auto& act_keys = mk.act_keys;
+    const auto& obs_present = mk.obs_present;
+    const auto& act_present = mk.act_present;
     ad::Indices joint_ids = g.indices(rows * K);
     for (Index r = 0; r < rows * K; ++r) joint_ids.mutable_data()[r] = r % K;
 
@@ -369,9 +455,11 @@ class OdmModel {
 
   // The time model's input: B sequences of L rows, assembled by one gather from the prompt, BOS
   // and the step tokens (a_tok, s_tok: (B T) x e, sample-major, timesteps added).
-  ad::Var<S> assemble_sequence(ad::Graph<S>& g, const env::Morphology& morphology,
+  // With several morphologies the prompt is computed for each and gathered per sample through
+  // *prompt_of_sample (B indices the caller fills).
+  ad::Var<S> assemble_sequence(ad::Graph<S>& g, const std::vector<const env::Morphology*>& morphologies,
                                const ad::Var<S>& a_tok, const ad::Var<S>& s_tok, Index B,
-                               Index T) const {
+                               Index T, ad::Indices* prompt_of_sample) const {
     const bool interleaved = config_.layout == Layout::interleaved;
     const Index p = prompt_ ? 1 : 0, BT = B * T, L = interleaved ? p + 1 + 2 * T : p + T;
     ad::Indices order = g.indices(B * L);
@@ -392,9 +480,18 @@ class OdmModel {
     order.assign(Eigen::Map<const Eigen::Matrix<Index, Eigen::Dynamic, 1>>(ord.data(), B * L));
     ad::Var<S> prompt_rows;
     if (prompt_) {
-      auto d = g.input(1, kDescriptorWidth, ad::GradMode::none, "morphology_descriptor");
-      d.assign(morphology_descriptor(morphology));
-      prompt_rows = g.let(ad::broadcast_rows((*prompt_)(g, d), B));
+      const Index D = Index(morphologies.size());
+      auto d = g.input(D, kDescriptorWidth, ad::GradMode::none, "morphology_descriptor");
+      Eigen::MatrixXd descriptors(D, kDescriptorWidth);
+      for (Index i = 0; i < D; ++i) descriptors.row(i) = morphology_descriptor(*morphologies[std::size_t(i)]);
+      d.assign(descriptors);
+      if (D == 1) {
+        prompt_rows = g.let(ad::broadcast_rows((*prompt_)(g, d), B));
+      } else {
+        *prompt_of_sample = g.indices(B);
+        for (Index b = 0; b < B; ++b) prompt_of_sample->mutable_data()[b] = 0;
+        prompt_rows = g.let(ad::gather_rows((*prompt_)(g, d), *prompt_of_sample));
+      }
     }
     if (interleaved) {
       auto bos = g.let(ad::broadcast_rows(bos_, B));

@@ -1,4 +1,5 @@
 // PretrainLoss: the paper's pretraining loss on one body's network (training paradigm, eq. 7),
+// each sample's cells its own morphology's where the network serves several,
 //
 //   L = eta_i MSE(a-hat, a) + eta_p MSE(s-hat, s)
 //
@@ -73,13 +74,13 @@ class PretrainLoss {
 
   // Copies the targets and sets which cells count.
   void set_targets(const model::OdmNetwork<S>& net, const PretrainTargets<S>& t) {
-    const env::Morphology& mo = *net.morphology;
-    const Index B = net.batch, T = net.window, K = mo.joints, n = mo.obs_per_joint,
-                m = mo.act_per_joint, x = mo.extero;
+    const env::Morphology& first = *net.morphology;  // each sample's cells: its own morphology's
+    const Index B = net.batch, T = net.window, K = first.joints, n = first.obs_per_joint,
+                m = first.act_per_joint, x = first.extero;
     auto check = [&](const char* what, Index rows, Index cols, Index want_rows, Index want_cols) {
       if (rows != want_rows || cols != want_cols)
         throw ShapeError(std::string("odm::pretrain::PretrainLoss::set_targets: ") + what + " is " +
-                         shape_string(rows, cols) + ", body '" + mo.name + "' (B " +
+                         shape_string(rows, cols) + ", body '" + first.name + "' (B " +
                          std::to_string(B) + ", T " + std::to_string(T) + ") needs " +
                          shape_string(want_rows, want_cols));
     };
@@ -93,7 +94,8 @@ class PretrainLoss {
     bool* ks = keep_state_.mutable_data();
     const Index wa = K * m, ws = K * n + x;
     const bool interleaved = layout_ == model::Layout::interleaved;
-    for (Index b = 0; b < B; ++b)
+    for (Index b = 0; b < B; ++b) {
+      const env::Morphology& mo = *net.morphologies[std::size_t(net.sample_morphology[std::size_t(b)])];
       for (Index h = 0; h < T; ++h) {
         const Index r = b * T + h;
         const bool real = t.valid(b, h);
@@ -118,6 +120,7 @@ class PretrainLoss {
           st(r, K * n + c) = counts ? t.exteroception(tr, c) : S(0);
         }
       }
+    }
   }
 
   const LossWeights& weights() const { return weights_; }
