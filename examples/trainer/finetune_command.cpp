@@ -33,6 +33,8 @@
 #include "odm/run/run_checkpoint.hpp"
 #include "odm/run/run_directory.hpp"
 #include "odm/run/stop_signal.hpp"
+#include "multi_body_run.hpp"
+#include "odm/env/scale_reward.hpp"
 #include "ppo_run_logs.hpp"
 #include "pretrain_settings.hpp"
 
@@ -212,6 +214,7 @@ std::string help_text() {
       "odm finetune: the ODM model trained online with PPO on one body (docs/finetuning.md)\n\n"
       "usage: odm finetune --body B [--from PRETRAINED.safetensors] [--preset tuned|paper] [--out DIR]\n"
       "                    [--resume CHECKPOINT] [--overwrite] [--KEY VALUE ...]\n"
+      "       odm finetune --unimal DIR_OR_FILE[,...] ...   many Unimal bodies at once, one policy (a folder: all its bodies)\n"
       "  --from CKPT     an `odm pretrain` checkpoint: its backbone, and the body's modules where it has\n"
       "                  them (a new body gets fresh modules); the value head starts fresh. Without it:\n"
       "                  from scratch (the paper's 'wo pretrain')\n"
@@ -277,7 +280,9 @@ struct Start {
 // From a pretraining checkpoint: the backbone and, for a body it has modules for, those; the value
 // head re-initialised. Bad input (another kind of checkpoint, a body that does not fit its family's
 // padding) is refused by name.
-Start start_from(const FinetuneSettings& s, const env::Morphology& mo) {
+// `set`: the family of a body set in one padded layout (many bodies at once): the checkpoint's
+// "unimal" family where it has one, no pretraining statistics.
+Start start_from(const FinetuneSettings& s, const env::Morphology& mo, const model::BodyFamily* set = nullptr) {
   if (const std::string why = io::unreadable_reason(s.from); !why.empty()) throw std::invalid_argument("--from: " + why);
   const auto meta = run::RunMetadata::read(s.from);
   const std::string algo = meta.has("odm.algo") ? meta.text("odm.algo") : "(none)";
@@ -296,7 +301,7 @@ Start start_from(const FinetuneSettings& s, const env::Morphology& mo) {
   // The body's family in the checkpoint: by its pretraining bodies (name or env), else Unimal's.
   std::string family;
   Index stats_index = -1;
-  {
+  if (!set) {
     std::istringstream in(meta.text("odm.pretrain.bodies"));
     Index i = 0;
     for (std::string line; std::getline(in, line); ++i) {
@@ -307,24 +312,25 @@ Start start_from(const FinetuneSettings& s, const env::Morphology& mo) {
       if (env == s.body || name == s.body || name == mo.name) family = fam, stats_index = i;
     }
   }
-  if (family.empty() && s.body.starts_with(kUnimalPrefix))
+  if (family.empty() && (set || s.body.starts_with(kUnimalPrefix)))
     for (const auto& f : families)
       if (f.name == "unimal") family = "unimal";
   const bool known = !family.empty();
-  if (!known) {
+  if (!known && set) family = set->name;
+  if (!known && !set) {
     family = body_label(s.body);
     for (char& c : family)
       if (c == '.') c = '_';
   }
-  model::BodyFamily fam = model::family_of(mo, family);
+  model::BodyFamily fam = set ? *set : model::family_of(mo, family);
   for (const auto& f : families)
-    if (f.name == family && (f.joints != mo.joints || f.obs_per_joint != mo.obs_per_joint ||
-                             f.act_per_joint != mo.act_per_joint || f.extero != mo.extero))
-      throw std::invalid_argument("--body " + s.body + ": its layout is K, n, m, x = " + std::to_string(mo.joints) + ", " +
-                                  std::to_string(mo.obs_per_joint) + ", " + std::to_string(mo.act_per_joint) + ", " +
-                                  std::to_string(mo.extero) + "; the checkpoint's family '" + f.name + "' pads to " +
+    if (f.name == family && (f.joints != fam.joints || f.obs_per_joint != fam.obs_per_joint ||
+                             f.act_per_joint != fam.act_per_joint || f.extero != fam.extero))
+      throw std::invalid_argument("--body " + s.body + ": its layout is K, n, m, x = " + std::to_string(fam.joints) + ", " +
+                                  std::to_string(fam.obs_per_joint) + ", " + std::to_string(fam.act_per_joint) + ", " +
+                                  std::to_string(fam.extero) + "; the checkpoint's family '" + f.name + "' pads to " +
                                   family_text(f).substr(f.name.size() + 1) +
-                                  (mo.joints > f.joints ? " (more joints than the model's padding)" : ""));
+                                  (fam.joints > f.joints ? " (more joints than the model's padding)" : ""));
   Model pretrained(p.model, families);
   io::load_checkpoint<float>(s.from, pretrained, io::LoadOptions{.allow_extra = true});
   st.family = fam;
@@ -344,8 +350,9 @@ Start start_from(const FinetuneSettings& s, const env::Morphology& mo) {
     ++copied;
   }
   st.origin = "from " + s.from + ": " + std::to_string(copied) + " tensors pretrained, " + std::to_string(fresh) +
-              " fresh (" + (known ? "body '" + s.body + "' keeps its modules '" + family + "'; the value head"
-                                  : "new body: its modules and the value head") + ")";
+              " fresh (" + (known ? (set ? "every body of the set uses" : "body '" + s.body + "' keeps") +
+                                        " its modules '" + family + "'; the value head"
+                                  : (set ? "new family: its modules and the value head" : "new body: its modules and the value head")) + ")";
   if (known && stats_index >= 0) {
     const std::string pre = "odm.pretrain.body." + std::to_string(stats_index);
     const auto mean = io::decode_numbers(meta.entries(), pre + ".obs_mean");
@@ -362,7 +369,7 @@ Start start_from(const FinetuneSettings& s, const env::Morphology& mo) {
   return st;
 }
 
-Start start_fresh(const FinetuneSettings& s, const env::Morphology& mo) {
+Start start_fresh(const FinetuneSettings& s, const env::Morphology& mo, const model::BodyFamily* set = nullptr) {
   Start st;
   PretrainSettings p;
   find_pretrain_key("model")->read(p, s.model);
@@ -370,7 +377,7 @@ Start start_fresh(const FinetuneSettings& s, const env::Morphology& mo) {
   std::string family = body_label(s.body);
   for (char& c : family)
     if (c == '.') c = '_';
-  st.family = model::family_of(mo, family);
+  st.family = set ? *set : model::family_of(mo, family);
   st.model = std::make_unique<Model>(p.model, std::vector<model::BodyFamily>{st.family});
   std::mt19937_64 init(std::uint64_t(s.seed));
   st.model->reset(init);
@@ -380,6 +387,350 @@ Start start_fresh(const FinetuneSettings& s, const env::Morphology& mo) {
 
 void freeze_backbone(Model& m) {
   m.visit_backbone([&](const std::string& name, auto&) { nn::freeze(m, name); });
+}
+
+
+// ---- Many bodies at once (--unimal DIR_OR_FILE[,...]; docs/finetuning.md, "Many bodies at once")
+
+constexpr Index kUnimalTokens = 12;  // MetaMorph's MAX_LIMBS: every Unimal body's layout
+
+// The padded layout's exteroception: what the model's family has (a pretraining checkpoint's
+// "unimal" family reads the 1410 height-patch values, zeros on flat ground); from scratch none,
+// as MetaMorph on flat ground.
+bool set_exteroception(const FinetuneSettings& s, const std::optional<run::RunMetadata>& resumed,
+                       const std::string& resume) {
+  if (resumed) return family_from_text(resumed->text("odm.finetune.family"), resume).extero > 0;
+  if (s.from.empty()) return false;
+  if (const std::string why = io::unreadable_reason(s.from); !why.empty()) throw std::invalid_argument("--from: " + why);
+  const auto meta = run::RunMetadata::read(s.from);
+  if (!meta.has("odm.pretrain.families")) return false;  // start_from names what is wrong
+  std::istringstream in(meta.text("odm.pretrain.families"));
+  for (std::string line; std::getline(in, line);)
+    if (const model::BodyFamily f = family_from_text(line, s.from); f.name == "unimal") return f.extero > 0;
+  return false;
+}
+
+// Each body alone in the training layout, `episodes` deterministic episodes each, through the
+// policy of that body (its morphology in the layout); f(body, result) per body.
+template <class E, class Stats, class F>
+void evaluate_each_body(Model& model, const std::string& family, const std::vector<typename env::MultiBodyEnv<E>::BodySpec>& specs,
+                        const std::vector<env::Morphology>& bodies, const TrainingLayout& layout, Stats&& stats,
+                        double clip, long episodes, std::uint64_t seed, bool deterministic, F&& f) {
+  const Index copies = Index(std::clamp<long>(episodes, 1, 16));
+  for (std::size_t b = 0; b < specs.size(); ++b)
+    with_body_alone<E>(specs[b], layout, stats, clip, copies, [&](auto& norm) {
+      OdmPolicy policy(model, family, norm.morphology(), {bodies[b]});
+      rl::WindowedActor<OdmPolicy> agent(policy, copies);
+      f(Index(b), rl::evaluate(norm, agent, Index(episodes), seed, deterministic));
+    });
+}
+
+// body_returns.csv: per iteration, each body's episodes that ended in it.
+struct BodyReturnRow {
+  long iteration, timesteps, body;
+  double mean_return, mean_length;
+  long episodes;
+};
+std::vector<run::Column<BodyReturnRow>> body_return_columns() {
+  return {{"iteration", [](const BodyReturnRow& r) { return double(r.iteration); }, run::integer},
+          {"total_timesteps", [](const BodyReturnRow& r) { return double(r.timesteps); }, run::integer},
+          {"body", [](const BodyReturnRow& r) { return double(r.body); }, run::integer},
+          {"return", [](const BodyReturnRow& r) { return r.mean_return; }},
+          {"length", [](const BodyReturnRow& r) { return r.mean_length; }},
+          {"episodes", [](const BodyReturnRow& r) { return double(r.episodes); }, run::integer}};
+}
+
+struct RunFlags {
+  std::string label, out, resume;
+  bool overwrite = false;
+  long stop_after = 0, inject_nan = 0;
+  int threads = 1;  // environment threads (the copies step on them)
+};
+
+template <class E>
+int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& names, const RunFlags& flags,
+                    const std::optional<run::RunMetadata>& resumed, dist::Communicator& comm) {
+  const rl::PpoConfig& config = s.ppo;
+  const int ranks = comm.size();
+  const bool root = comm.is_root();
+  const std::string& resume = flags.resume;
+  const std::string& label = flags.label;
+  auto specs = specs_of<E>(names);
+  const bool extero = set_exteroception(s, resumed, resume);
+  const Index local = Index(s.envs / ranks);
+  env::MultiBodyEnv<E> raw(specs, local, flags.threads, kUnimalTokens, extero, 0);
+  raw.set_first_copy(Index(comm.rank()) * local);
+  env::NormalizeObservation<env::MultiBodyEnv<E>> obs(raw, config.normalization_clip, 1e-8, raw.layout().proprioception());
+  env::ScaleReward<decltype(obs)> reward(obs, config.gamma, config.normalization_clip);
+  if (ranks > 1) obs.set_communicator(&comm), reward.set_communicator(&comm);
+  const Index B = raw.bodies();
+  const model::BodyFamily fam = model::family_of(raw.layout(), "unimal");
+  Start st;
+  if (resumed) {
+    st.family = family_from_text(resumed->text("odm.finetune.family"), resume);
+    if (family_text(st.family) != family_text(fam))
+      throw std::invalid_argument("--resume: " + resume + "'s family " + family_text(st.family) +
+                                  " does not fit the bodies' layout " + family_text(fam));
+    st.model_text = resumed->text("odm.finetune.model");
+    st.model = std::make_unique<Model>(model_from_text(st.model_text, resume), std::vector<model::BodyFamily>{st.family});
+    st.origin = "resumed from " + resume;
+  } else {
+    st = s.from.empty() ? start_fresh(s, raw.morphology(), &fam) : start_from(s, raw.morphology(), &fam);
+  }
+  Model& model = *st.model;
+  if (!resumed) nn::init::constant(model.body(st.family.name).log_std, s.log_std_init);
+  if (s.freeze == "backbone") freeze_backbone(model);
+  std::vector<env::Morphology> bodies;
+  for (Index b = 0; b < B; ++b) bodies.push_back(raw.body_morphology(b));
+  OdmPolicy policy(model, st.family.name, raw.morphology(), bodies);
+  if (config.loss.auxiliary_weight > 0) policy.with_pretraining_loss({s.eta_i, s.eta_p});
+
+  const RankRunFolder dir(flags.out, root, resumed.has_value(), flags.overwrite);
+  const std::string ckpt = dir.file("checkpoint.safetensors");
+  rl::Ppo ppo(reward, policy, config, std::uint64_t(s.seed), comm);
+  double body_mean = std::numeric_limits<double>::quiet_NaN(), bodies_seen = 0;  // this iteration's row
+  const std::vector<run::Column<PpoRow>> extra = {
+      {"train/pretrain_loss", [](const PpoRow& r) { return r.ppo.auxiliary_loss; }},
+      {"rollout/body_mean_return", [&](const PpoRow&) { return body_mean; }},
+      {"rollout/bodies_seen", [&](const PpoRow&) { return bodies_seen; }, run::integer}};
+  run::ProgressLog<PpoRow> log(dir.file("progress.csv"), ppo_row_columns(extra));
+  run::ProgressLog<BodyEpisodeRow> episodes(dir.file("episodes.csv"), body_episode_columns());
+  run::ProgressLog<BodyReturnRow> body_returns(dir.file("body_returns.csv"), body_return_columns());
+  run::ProgressLog<BodyEpisodeRow> evaluations(dir.file("evaluations.csv"), body_episode_columns("episode"));
+  const std::string text = settings_text(s);
+  std::string names_text;
+  for (const auto& n : names) names_text += (names_text.empty() ? "" : "\n") + n;
+  PerBodyReturns per_body(B);
+  auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
+    const std::vector<std::string> states = comm.gather(run::save_run_state(ppo, reward));
+    if (!root) return;
+    std::ostringstream rng;
+    rng << ppo.rng();
+    io::Metadata m = {{"odm.algo", "finetune"},
+                      {"odm.body", s.body},
+                      {"odm.bodies", names_text},
+                      {"odm.preset", label},
+                      {"odm.finetune.settings", text},
+                      {"odm.finetune.model", st.model_text},
+                      {"odm.finetune.family", family_text(st.family)},
+                      {"odm.finetune.obs_stats", "running"},
+                      {"odm.finetune.body_returns", per_body.text()},
+                      {"odm.seed", std::to_string(s.seed)},
+                      {"odm.iteration", std::to_string(ppo.iteration())},
+                      {"odm.timesteps", std::to_string(ppo.timesteps())},
+                      {"odm.n_updates", std::to_string(ppo.stats().n_updates)},
+                      {"odm.rng", rng.str()}};
+    m.merge(run::normaliser_entries("odm.obs_norm", obs.state()));
+    m.merge(run::normaliser_entries("odm.reward_norm", reward.state()));
+    for (int r = 0; r < ranks; ++r)
+      if (!states[std::size_t(r)].empty()) m.emplace(run::run_state_key(r), states[std::size_t(r)]);
+    if (ranks > 1) m.emplace("odm.ranks", std::to_string(ranks));
+    io::save_checkpoint<float>(path, policy, ppo.optimizer(), m);
+  };
+  if (resumed) {
+    io::load_checkpoint<float>(resume, policy, ppo.optimizer());
+    obs.load_state(resumed->normaliser("odm.obs_norm", raw.layout().proprioception()));
+    reward.load_state(resumed->normaliser("odm.reward_norm", 1));
+    if (!run::restore_run_state(*resumed, ppo, reward, run::run_state_key(comm.rank())))
+      throw io::CheckpointError(resume + ": no run state in it to continue from");
+    if (root) {
+      log.resume(double(ppo.iteration()));
+      episodes.resume(double(ppo.iteration()));
+      body_returns.resume(double(ppo.iteration()));
+      evaluations.resume(double(ppo.iteration()));
+    }
+    per_body.read(resumed->text("odm.finetune.body_returns"), resume);
+    std::printf("resumed %s at step %ld: run state restored, continues exactly\n", resume.c_str(), ppo.timesteps());
+  } else if (root) {
+    log.start(), episodes.start(), body_returns.start(), evaluations.start();
+  }
+  if (root) io::write_file_atomically(dir.file("settings.txt"), text);
+  if (root) io::write_file_atomically(dir.file("bodies.csv"), bodies_csv(names));
+  const long first = ppo.timesteps(), per = s.envs * long(config.steps_per_env);
+  const long iterations = s.steps > first ? (s.steps - first + per - 1) / per : 0;
+  const env::PaddedLayout& l = raw.layout();
+  std::printf("odm finetune: %ld bodies at once (%s), layout K %ld x n %ld, m %ld, x %ld; %ld copies, preset '%s', seed %ld -> %s\n",
+              long(B), s.body.c_str(), long(l.tokens), long(l.features), long(l.slots), long(l.extero), s.envs,
+              label.c_str(), s.seed, flags.out.c_str());
+  std::printf("model: %s; family '%s' (K %ld, n %ld, m %ld, x %ld); %ld parameters, %ld trained (freeze %s)\n",
+              st.model_text.substr(8, st.model_text.find('\n') - 8).c_str(), st.family.name.c_str(),
+              long(st.family.joints), long(st.family.obs_per_joint), long(st.family.act_per_joint),
+              long(st.family.extero), long(nn::count_parameters(policy)),
+              long(nn::count_trainable_parameters(policy)), s.freeze.c_str());
+  std::printf("start: %s\n", st.origin.c_str());
+  if (ranks > 1)
+    std::printf("data parallel: %d ranks x %ld copies, %d shards, %zu bytes per gradient collective\n", ranks,
+                long(local), config.shards, ppo.allreduce_bytes());
+  std::printf("loss: %g L_PPO + %g L_pretrain (eta_i %g, eta_p %g); proprioception normalised by running statistics\n",
+              config.loss.ppo_weight, config.loss.auxiliary_weight, s.eta_i, s.eta_p);
+  std::printf("budget: --steps %ld -> %ld iterations of %ld (%ld copies x %ld steps)%s\n", s.steps, iterations, per,
+              s.envs, long(config.steps_per_env), first > 0 ? (", from step " + std::to_string(first)).c_str() : "");
+
+  // Deterministic evaluation of every body alone, the training normaliser's statistics frozen in.
+  const TrainingLayout layout{l.tokens, l.slots, extero};
+  long evaluation_count = resumed && s.eval_episodes > 0 ? 1 : 0;
+  for (double v : log.column("eval/mean_reward")) evaluation_count += std::isfinite(v) ? 1 : 0;
+  std::vector<rl::EvaluationResult> last_eval(static_cast<std::size_t>(B));
+  auto evaluate = [&](long iteration, long timesteps) {
+    const std::uint64_t seed = std::uint64_t(s.seed + 1'000'003 + evaluation_count++ * 7919);
+    const auto stats = [&](Index) { return obs.state(); };
+    double sum = 0, length = 0;
+    evaluate_each_body<E>(model, st.family.name, specs, bodies, layout, stats, config.normalization_clip,
+                          s.eval_episodes, seed, true, [&](Index b, const rl::EvaluationResult& r) {
+                            for (std::size_t k = 0; k < r.returns.size(); ++k)
+                              evaluations.append({iteration, timesteps, long(k), long(b), r.returns[k], long(r.lengths[k])});
+                            last_eval[std::size_t(b)] = r;
+                            sum += r.mean_return, length += r.mean_length;
+                          });
+    return std::pair{sum / double(B), length / double(B)};
+  };
+  auto print_evaluation = [&](long at) {
+    double sum = 0;
+    for (Index b = 0; b < B; ++b) {
+      const rl::EvaluationResult& r = last_eval[std::size_t(b)];
+      sum += r.mean_return;
+      std::printf("  body %ld %s: return %.3f +- %.3f, length %.1f\n", long(b), body_label(names[std::size_t(b)]).c_str(),
+                  r.mean_return, r.std_return, r.mean_length);
+    }
+    std::printf("evaluation at step %ld (%ld episodes a body, deterministic): mean over %ld bodies %.3f\n", at,
+                s.eval_episodes, long(B), sum / double(B));
+  };
+  if (root && !resumed && s.eval_episodes > 0) {
+    evaluate(0, 0);
+    print_evaluation(0);
+  }
+
+  run::StopSignal stop;
+  io::Progress progress(std::max(iterations * per, 1L), "finetune", 1.0);
+  long next_checkpoint = (first / s.checkpoint_every + 1) * s.checkpoint_every;
+  long next_eval = s.eval_every > 0 ? (first / s.eval_every + 1) * s.eval_every : std::numeric_limits<long>::max();
+  double rollout_seconds = 0, update_seconds = 0;
+  bool evaluated_last = false;
+  std::vector<env::BodyEpisode> finished;
+  finished.reserve(std::size_t(4 * s.envs));
+  std::string mine;
+  std::vector<double> sum_return(static_cast<std::size_t>(B)), sum_length(static_cast<std::size_t>(B));
+  std::vector<long> count(static_cast<std::size_t>(B));
+  try {
+    ppo.learn(s.steps, [&](const rl::IterationStats& stats) {
+      finished.clear();
+      raw.take_episodes(finished);
+      if (ranks > 1) gather_body_episodes(comm, finished, Index(comm.rank()) * local, mine);
+      std::fill(sum_return.begin(), sum_return.end(), 0.0), std::fill(sum_length.begin(), sum_length.end(), 0.0);
+      std::fill(count.begin(), count.end(), 0L);
+      for (const auto& e : finished) {
+        per_body.add(e.body, e.episode_return);
+        if (root) episodes.append({stats.iteration, stats.total_timesteps, long(e.copy), long(e.body), e.episode_return, long(e.length)});
+        sum_return[std::size_t(e.body)] += e.episode_return, sum_length[std::size_t(e.body)] += double(e.length);
+        ++count[std::size_t(e.body)];
+      }
+      if (root)
+        for (Index b = 0; b < B; ++b)
+          if (count[std::size_t(b)] > 0)
+            body_returns.append({stats.iteration, stats.total_timesteps, long(b), sum_return[std::size_t(b)] / double(count[std::size_t(b)]),
+                                 sum_length[std::size_t(b)] / double(count[std::size_t(b)]), count[std::size_t(b)]});
+      long seen = 0;
+      std::tie(body_mean, seen) = per_body.mean();
+      bodies_seen = double(seen);
+      PpoRow row{stats};
+      const bool final = stats.total_timesteps >= s.steps;
+      evaluated_last = false;
+      if (s.eval_episodes > 0 && (stats.total_timesteps >= next_eval || final)) {
+        if (root) std::tie(row.eval_return, row.eval_length) = evaluate(stats.iteration, stats.total_timesteps);
+        evaluated_last = root;
+        if (s.eval_every > 0) next_eval = (stats.total_timesteps / s.eval_every + 1) * s.eval_every;
+      }
+      progress.update(stats.total_timesteps - first, {{"ep_rew_mean", stats.ep_rew_mean},
+                                                      {"body_mean", body_mean},
+                                                      {"eval", row.eval_return}});
+      if (root) log.append(row);
+      rollout_seconds += stats.rollout_seconds, update_seconds += stats.update_seconds;
+      if (flags.inject_nan > 0 && stats.iteration == flags.inject_nan) {
+        auto& p = ppo.optimizer().params()[0];
+        std::fprintf(stderr, "odm finetune: --debug-inject-nan: parameter '%s' set to NaN after iteration %ld\n",
+                     p.name.c_str(), stats.iteration);
+        p.slot->value[0] = std::numeric_limits<float>::quiet_NaN();
+      }
+      if (flags.stop_after > 0 && stats.iteration == flags.stop_after) run::StopSignal::request(SIGINT);
+      double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all
+      if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
+      if (stats.total_timesteps >= next_checkpoint || stopping > 0) {
+        if (root) log.sync(), episodes.sync(), body_returns.sync(), evaluations.sync();
+        save(ckpt);
+        next_checkpoint = (stats.total_timesteps / s.checkpoint_every + 1) * s.checkpoint_every;
+      }
+      return stopping == 0;
+    });
+    save(ckpt);
+    if (root)
+      write_learning_curve(log, dir.file("learning_curve.svg"),
+                           "ODM finetuning on " + std::to_string(B) + " bodies at once, " + label + " (seed " +
+                               std::to_string(s.seed) + ")",
+                           s.eval_episodes);
+  } catch (const std::exception& e) {  // a fault: the last good checkpoint stays as it was
+    const std::string why = std::string("odm finetune: stopped: ") + e.what() + "\nthe last good checkpoint is " +
+                            (std::filesystem::exists(ckpt) ? ckpt : "(none yet)");
+    if (ranks > 1) comm.abort(why);
+    std::fprintf(stderr, "%s\n", why.c_str());
+    return 1;
+  }
+  if (stop.requested()) {
+    std::printf("stopped by %s: interrupted at step %ld; continue with --resume %s\n", stop.name(), ppo.timesteps(),
+                ckpt.c_str());
+    return 128 + stop.signal();
+  }
+  std::printf("done at step %ld: ep_rew_mean %.3f, body mean %.3f over %ld bodies; wrote %s, progress.csv, body_returns.csv\n",
+              ppo.timesteps(), ppo.stats().ep_rew_mean, per_body.mean().first, per_body.mean().second, ckpt.c_str());
+  if (evaluated_last) print_evaluation(ppo.timesteps());
+  std::printf("time: rollouts %.2f s, updates %.2f s\n", rollout_seconds, update_seconds);
+  return 0;
+}
+
+// odm eval of a many-body finetuning checkpoint: each body (or the one --body names) alone.
+int evaluate_finetuned_bodies(const run::RunMetadata& meta, const std::string& checkpoint, const std::string& body,
+                              long episodes, long seed, bool stochastic, bool json) {
+  const FinetuneSettings s = settings_from_text(meta.text("odm.finetune.settings"), checkpoint);
+  const model::BodyFamily family = family_from_text(meta.text("odm.finetune.family"), checkpoint);
+  Model model(model_from_text(meta.text("odm.finetune.model"), checkpoint), {family});
+  io::load_checkpoint<float>(checkpoint, model, io::LoadOptions{.allow_extra = true});
+  std::vector<std::string> all, names;
+  {
+    std::istringstream in(meta.text("odm.bodies"));
+    for (std::string line; std::getline(in, line);) all.push_back(line);
+  }
+  for (const auto& b : all)
+    if (body.empty() || b == body || body_label(b) == body) names.push_back(b);
+  if (names.empty())
+    throw std::invalid_argument("--body: the checkpoint has no body '" + printable(body) + "' (it has " +
+                                std::to_string(all.size()) + ", listed in its run's bodies.csv)");
+  return with_body(names.front(), [&]<class E>(const Body<E>&) -> int {
+    auto specs = specs_of<E>(names);
+    // the training layout: K, m as every Unimal body's, x as the family's
+    env::MultiBodyEnv<E> probe(specs, 1, 1, kUnimalTokens, family.extero > 0, family.act_per_joint);
+    std::vector<env::Morphology> bodies;
+    for (Index b = 0; b < probe.bodies(); ++b) bodies.push_back(probe.body_morphology(b));
+    const TrainingLayout layout{kUnimalTokens, family.act_per_joint, family.extero > 0};
+    const auto stats = [&](Index columns) { return meta.normaliser("odm.obs_norm", columns); };
+    double sum = 0;
+    evaluate_each_body<E>(model, family.name, specs, bodies, layout, stats, s.ppo.normalization_clip, episodes,
+                          std::uint64_t(seed), !stochastic, [&](Index b, const rl::EvaluationResult& r) {
+                            sum += r.mean_return;
+                            const std::string name = body_label(names[std::size_t(b)]);
+                            if (json)
+                              std::printf("{\"algo\": \"finetune\", \"body\": %s, \"episodes\": %ld, \"mode\": \"%s\", "
+                                          "\"seed\": %ld, \"mean_return\": %s, \"std_return\": %s, \"mean_length\": %s}\n",
+                                          json_string(name).c_str(), long(r.episodes), stochastic ? "stochastic" : "deterministic",
+                                          seed, json_number(r.mean_return).c_str(), json_number(r.std_return).c_str(),
+                                          json_number(r.mean_length).c_str());
+                            else
+                              std::printf("finetuned ODM (%s) on %s, %ld episodes (%s): return %.3f +- %.3f, length %.1f +- %.1f\n",
+                                          meta.text("odm.preset").c_str(), name.c_str(), long(r.episodes),
+                                          stochastic ? "stochastic" : "deterministic", r.mean_return, r.std_return,
+                                          r.mean_length, r.std_length);
+                          });
+    if (!json && names.size() > 1) std::printf("mean over %zu bodies: return %.3f\n", names.size(), sum / double(names.size()));
+    return 0;
+  });
 }
 
 }  // namespace
@@ -419,6 +770,8 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
 
   FinetuneSettings s;
   std::optional<run::RunMetadata> resumed;
+  std::vector<std::string> bodies;  // many bodies at once: --unimal DIR_OR_FILE[,...]
+  std::error_code ec;
   if (!resume.empty()) {
     if (const std::string why = io::unreadable_reason(resume); !why.empty()) throw std::invalid_argument("--resume: " + why);
     resumed = run::RunMetadata::read(resume);
@@ -429,9 +782,21 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
       throw std::invalid_argument("--resume continues the run with its own settings (stored in " + resume +
                                   "); drop --preset, --from, --body and the settings");
     s = settings_from_text(resumed->text("odm.finetune.settings"), resume);
+    if (resumed->has("odm.bodies")) {
+      std::istringstream in(resumed->text("odm.bodies"));
+      for (std::string line; std::getline(in, line);) bodies.push_back(line);
+    }
   } else {
     s = finetune_preset(preset_flag.empty() ? "tuned" : preset_flag);
-    s.body = body_name(body_flag, unimal, task);
+    if (!unimal.empty() && (std::filesystem::is_directory(unimal, ec) || unimal.find(',') != std::string::npos)) {
+      if (!body_flag.empty()) throw std::invalid_argument("--body and a --unimal set do not go together");
+      if (task != "flat") throw std::invalid_argument("--task: a set of Unimal bodies trains on flat ground only here");
+      UnimalSet set = unimal_set(unimal);
+      bodies = std::move(set.bodies);
+      s.body = set.label;
+    } else {
+      s.body = body_name(body_flag, unimal, task);
+    }
     if (!from_flag.empty()) s.from = std::filesystem::absolute(from_flag).lexically_normal().string();
     for (const auto& [k, v] : flags) k->read(s, v);
     if (s.from.empty() && s.freeze == "backbone")
@@ -451,6 +816,12 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
     throw std::invalid_argument("--envs " + std::to_string(s.envs) + " does not split over " + std::to_string(ranks) +
                                 " ranks (each rank steps envs / ranks copies)");
 
+  if (!bodies.empty()) {
+    const RunFlags run_flags{label, out, resume, overwrite, stop_after, inject_nan, int(threads)};
+    return with_body(bodies.front(), [&]<class E>(const Body<E>&) -> int {
+      return finetune_bodies<E>(s, bodies, run_flags, resumed, comm);
+    });
+  }
   return with_body(s.body, [&]<class E>(const Body<E>& b) -> int {
     const rl::PpoConfig& config = s.ppo;
     NormalizedEnvs<E> envs(b, Index(s.envs / ranks), 1, config.gamma, config.normalization_clip);
@@ -647,6 +1018,7 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
 int evaluate_finetuned(const std::string& checkpoint, const std::string& body, long episodes, long seed, long copies,
                        bool stochastic, bool json) {
   const auto meta = run::RunMetadata::read(checkpoint);
+  if (meta.has("odm.bodies")) return evaluate_finetuned_bodies(meta, checkpoint, body, episodes, seed, stochastic, json);
   const FinetuneSettings s = settings_from_text(meta.text("odm.finetune.settings"), checkpoint);
   if (!body.empty() && body != s.body)
     throw std::invalid_argument("--body: the checkpoint was finetuned on '" + printable(s.body) + "', not '" + body + "'");

@@ -1,6 +1,7 @@
 // `odm train --algo metamorph` and `odm eval` of its checkpoints (metamorph_command.hpp).
 //
-// The bodies: --unimal DIR takes every .xml in DIR (or DIR/xml) as one set trained at once, in a
+// The bodies: --unimal DIR takes every .xml in DIR (or DIR/xml) as one set trained at once (a
+// comma-separated list of folders and files: all of them; examples/trainer/multi_body_run.hpp), in a
 // padded layout of MetaMorph's 12 limbs x 52 features, 24 action slots, proprioception only on
 // flat ground; --unimal FILE or --body NAME one body, in its own layout. Settings come from the
 // same table as `odm train` (preset metamorph unless --preset says otherwise; 32 copies unless
@@ -27,6 +28,7 @@
 #include "../common/unimal_files.hpp"
 #include "command_line.hpp"
 #include "job.hpp"
+#include "multi_body_run.hpp"
 #include "odm/env/multi_body_env.hpp"
 #include "odm/env/normalize_observation.hpp"
 #include "odm/env/scale_reward.hpp"
@@ -119,19 +121,13 @@ bool is_unimal_flat(const std::string& name) {
 Setup body_setup(const TrainCommandLine& cl) {
   Setup s;
   const std::string unimal = cl.flag("unimal", "");
-  namespace fs = std::filesystem;
   std::error_code ec;
-  if (!unimal.empty() && fs::is_directory(unimal, ec)) {
+  if (!unimal.empty() && (std::filesystem::is_directory(unimal, ec) || unimal.find(',') != std::string::npos)) {
     if (cl.flag("task", "flat") != "flat")
       throw std::invalid_argument("--task: a set of Unimal bodies trains on flat ground only here");
-    const fs::path dir = fs::is_directory(fs::path(unimal) / "xml", ec) ? fs::path(unimal) / "xml" : fs::path(unimal);
-    std::vector<std::string> files;
-    for (const auto& e : fs::directory_iterator(dir))
-      if (e.path().extension() == ".xml") files.push_back(fs::absolute(e.path()).lexically_normal().string());
-    std::sort(files.begin(), files.end());
-    if (files.empty()) throw std::invalid_argument("--unimal " + printable(unimal) + ": no .xml files in " + dir.string());
-    for (const auto& f : files) s.bodies.push_back(kUnimalPrefix + f);
-    s.label = "unimal-set-" + fs::absolute(dir).lexically_normal().parent_path().filename().string();
+    UnimalSet set = unimal_set(unimal);
+    s.bodies = std::move(set.bodies);
+    s.label = std::move(set.label);
   } else {
     s.bodies.push_back(body_name(cl.flag("body", ""), unimal, cl.flag("task", "flat")));
     s.label = body_label(s.bodies.front());
@@ -141,24 +137,6 @@ Setup body_setup(const TrainCommandLine& cl) {
   s.exteroception = !unimal_flat;
   s.model = Setup::parse_model(cl.flag("metamorph_model", "128,5,1024"), "--metamorph-model");
   return s;
-}
-
-// The bodies as specs of one environment type (the set must not mix kinds).
-template <class E>
-std::vector<typename env::MultiBodyEnv<E>::BodySpec> specs_of(const std::vector<std::string>& names) {
-  std::vector<typename env::MultiBodyEnv<E>::BodySpec> specs;
-  for (const auto& n : names)
-    with_body(n, [&]<class F>(const Body<F>& b) {
-      if constexpr (std::is_same_v<E, F>) {
-        specs.push_back({b.name, b.make});
-        return 0;
-      } else {
-        throw std::invalid_argument("body '" + printable(n) + "' is of another kind than '" + names.front() +
-                                    "'; a set trains bodies of one simulator");
-        return 0;
-      }
-    });
-  return specs;
 }
 
 template <class E>
@@ -187,71 +165,6 @@ std::vector<run::Column<MetamorphRow>> metamorph_row_columns() {
   columns.push_back({"rollout/bodies_seen", [](const MetamorphRow& r) { return r.bodies_seen; }, run::integer});
   return columns;
 }
-struct EpisodeRow {
-  long iteration, timesteps, copy, body;
-  double episode_return;
-  long length;
-};
-std::vector<run::Column<EpisodeRow>> episode_columns() {
-  return {{"iteration", [](const EpisodeRow& r) { return double(r.iteration); }, run::integer},
-          {"total_timesteps", [](const EpisodeRow& r) { return double(r.timesteps); }, run::integer},
-          {"copy", [](const EpisodeRow& r) { return double(r.copy); }, run::integer},
-          {"body", [](const EpisodeRow& r) { return double(r.body); }, run::integer},
-          {"return", [](const EpisodeRow& r) { return r.episode_return; }},
-          {"length", [](const EpisodeRow& r) { return double(r.length); }, run::integer}};
-}
-
-// Each body's last kRecent returns; their mean, averaged over the bodies that have any.
-struct PerBody {
-  explicit PerBody(Index bodies) : recent(std::size_t(bodies)) {}
-  void add(Index body, double r) {
-    auto& v = recent[std::size_t(body)];
-    if (v.size() == kRecent) v.erase(v.begin());
-    v.push_back(r);
-  }
-  std::pair<double, long> mean() const {
-    double sum = 0;
-    long seen = 0;
-    for (const auto& v : recent)
-      if (!v.empty()) {
-        double s = 0;
-        for (double x : v) s += x;
-        sum += s / double(v.size()), ++seen;
-      }
-    return {seen > 0 ? sum / double(seen) : std::numeric_limits<double>::quiet_NaN(), seen};
-  }
-  std::vector<std::vector<double>> recent;
-};
-
-// Every rank's finished episodes at rank 0, in the order one process holding every copy takes
-// them (copy by copy: rank 0's copies, then rank 1's, ...), with global copy indices; elsewhere
-// `episodes` ends empty. Once per iteration, a few rows per rank: text through gather().
-inline void gather_episodes(dist::Communicator& comm, std::vector<env::BodyEpisode>& episodes, Index first_copy,
-                            std::string& text) {
-  text.clear();
-  for (const auto& e : episodes) {
-    char line[96];
-    std::snprintf(line, sizeof line, "%ld %ld %ld %a\n", long(first_copy + e.copy), long(e.body), long(e.length),
-                  e.episode_return);
-    text += line;
-  }
-  const std::vector<std::string> all = comm.gather(text);
-  episodes.clear();
-  for (const auto& t : all) {
-    std::istringstream in(t);
-    for (std::string line; std::getline(in, line);) {
-      env::BodyEpisode e;
-      long copy = 0, body = 0, length = 0;
-      char value[64] = {};
-      if (std::sscanf(line.c_str(), "%ld %ld %ld %63s", &copy, &body, &length, value) != 4)
-        throw IoError("odm train --algo metamorph: a rank's episode row '" + printable(line, 60) + "' is unreadable");
-      e.copy = Index(copy), e.body = Index(body), e.length = Index(length);
-      e.episode_return = std::strtod(value, nullptr);
-      episodes.push_back(e);
-    }
-  }
-}
-
 template <class E>
 int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::BodySpec> specs,
                  TrainSettings s, const std::string& label, const std::string& provenance,
@@ -280,14 +193,10 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
   policy.reset(init);
   rl::Ppo ppo(envs.reward, policy, config, std::uint64_t(s.seed), comm);
   run::ProgressLog<MetamorphRow> log(file("progress.csv"), metamorph_row_columns());
-  run::ProgressLog<EpisodeRow> episodes(file("episodes.csv"), episode_columns());
+  run::ProgressLog<BodyEpisodeRow> episodes(file("episodes.csv"), body_episode_columns());
   const Index B = envs.raw.bodies();
-  if (root) {
-    std::string names = "body,name\n";
-    for (Index b = 0; b < B; ++b) names += std::to_string(b) + "," + body_label(envs.raw.body_name(b)) + "\n";
-    io::write_file_atomically(file("bodies.csv"), names);
-  }
-  PerBody per_body(B);
+  if (root) io::write_file_atomically(file("bodies.csv"), bodies_csv(setup.bodies));
+  PerBodyReturns per_body(B, kRecent);
   auto save = [&](const std::string& path) {  // every rank calls it: it gathers their states
     const std::vector<std::string> states = comm.gather(run::save_run_state(ppo, envs.reward));
     if (!root) return;
@@ -351,7 +260,7 @@ int run_training(const Setup& setup, std::vector<typename env::MultiBodyEnv<E>::
     ppo.learn(s.steps, [&](const rl::IterationStats& st) {
       finished.clear();
       envs.raw.take_episodes(finished);
-      if (ranks > 1) gather_episodes(comm, finished, Index(comm.rank()) * local, mine);
+      if (ranks > 1) gather_body_episodes(comm, finished, Index(comm.rank()) * local, mine);
       for (const auto& e : finished) {
         per_body.add(e.body, e.episode_return);
         episodes.append({st.iteration, st.total_timesteps, long(e.copy), long(e.body), e.episode_return, long(e.length)});
@@ -499,15 +408,15 @@ int evaluate_metamorph(const std::string& checkpoint, const std::string& body, l
     for (const auto& name : names) {
       const auto it = std::find_if(specs.begin(), specs.end(), [&](const auto& sp) { return sp.name == name; });
       // the training layout (K and m as stored), so the policy reads each body as in training
-      env::MultiBodyEnv<E> venv({*it}, Index(copies), 2, setup.tokens, setup.exteroception, setup.slots);
-      env::NormalizeObservation<env::MultiBodyEnv<E>> norm(venv, settings.ppo.normalization_clip, 1e-8,
-                                                           venv.layout().proprioception());
-      norm.load_state(meta.normaliser("odm.obs_norm", venv.layout().proprioception()));
-      norm.set_training(false);
-      MetamorphPolicy policy(venv.morphology(), setup.model);
-      io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
-      rl::GaussianActor<MetamorphPolicy> actor(policy, Index(copies));
-      const rl::EvaluationResult r = rl::evaluate(norm, actor, episodes, std::uint64_t(seed), !stochastic);
+      rl::EvaluationResult r;
+      const TrainingLayout layout{setup.tokens, setup.slots, setup.exteroception};
+      const auto stats = [&](Index columns) { return meta.normaliser("odm.obs_norm", columns); };
+      with_body_alone<E>(*it, layout, stats, settings.ppo.normalization_clip, Index(copies), [&](auto& norm) {
+        MetamorphPolicy policy(norm.morphology(), setup.model);
+        io::load_checkpoint<float>(checkpoint, policy, io::LoadOptions{.allow_extra = true});
+        rl::GaussianActor<MetamorphPolicy> actor(policy, Index(copies));
+        r = rl::evaluate(norm, actor, episodes, std::uint64_t(seed), !stochastic);
+      });
       sum += r.mean_return;
       if (json)
         std::printf("{\"algo\": \"metamorph\", \"body\": \"%s\", \"episodes\": %ld, \"mode\": \"%s\", \"seed\": %ld, "
