@@ -619,6 +619,14 @@ if(TARGET odm_hdf5)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/finetune_end_to_end.sh $<TARGET_FILE:odm_trainer>
             $<TARGET_FILE:pretrain_fixture_datasets>)
   set_tests_properties(trainer.finetune_end_to_end PROPERTIES TIMEOUT 300)
+  # odm finetune --unimal: one ODM policy on three Unimal bodies at once; per-body logs and
+  # evaluations; the folder and the list forms agree; Ctrl-C and --resume exact; bad input.
+  if(TARGET odm_mujoco AND EXISTS "${ODM_DATA_DIR}/unimal-100/xml")
+    add_test(NAME trainer.finetune_bodies
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/finetune_bodies.sh $<TARGET_FILE:odm_trainer>
+              ${ODM_DATA_DIR}/unimal-100/xml)
+    set_tests_properties(trainer.finetune_bodies PROPERTIES PASS_REGULAR_EXPRESSION "finetune bodies: ok" TIMEOUT 300)
+  endif()
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
 target_include_directories(pretrain_loss_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
