@@ -12,13 +12,20 @@
 # lacks is finetuned with fresh modules on its backbone, and the table says so).
 # Environment: ODM (default build/release/examples/odm), SEEDS (default "0 1 2"), BODIES (default
 # "hopper walker2d"), PRESET (default tuned), THREADS (default 1), EPISODES (default 100).
+# The Unimal row (ODM on all the training bodies at once, `odm finetune --unimal`, from a
+# pretraining checkpoint with Unimal modules vs wo pretrain): UNIMAL (the folder or list of
+# bodies; default ../shared/data/unimal-100/xml, the 100 training bodies; "none" leaves the row
+# out), UNIMAL_PRETRAINED (default PRETRAINED; without bodies.unimal.* its Unimal modules start
+# fresh, and the log says so), UNIMAL_STEPS (default STEPS), UNIMAL_ENVS (default 32, MetaMorph's
+# copies), UNIMAL_EPISODES (deterministic episodes a body at the start and the end, default 10:
+# 100 bodies x 100 episodes of up to 1000 steps would outlast the training).
 set -euo pipefail
 pre="$(cd "$(dirname "$1")" && pwd)/$(basename "$1")"
 out="${2:-runs/finetune-results}"
 steps="${3:-200000}"
 odm="${ODM:-build/release/examples/odm}"
 seeds="${SEEDS:-0 1 2}"
-bodies="${BODIES:-hopper walker2d}"
+bodies="${BODIES-hopper walker2d}"  # BODIES="": the Unimal row alone
 preset="${PRESET:-tuned}"
 threads="${THREADS:-1}"
 episodes="${EPISODES:-100}"
@@ -44,6 +51,13 @@ evaluate() {  # evaluate DIR: 100 deterministic episodes of the final checkpoint
   [ -s "$dir/eval.json" ] || "$odm" eval --checkpoint "$dir/checkpoint.safetensors" --episodes "$episodes" --json > "$dir/eval.json"
 }
 
+unimal="${UNIMAL:-../shared/data/unimal-100/xml}"
+upre="${UNIMAL_PRETRAINED:-$1}"
+[ "$unimal" = none ] || upre="$(cd "$(dirname "$upre")" && pwd)/$(basename "$upre")"
+usteps="${UNIMAL_STEPS:-$steps}"
+uenvs="${UNIMAL_ENVS:-32}"
+uepisodes="${UNIMAL_EPISODES:-10}"
+
 for body in $bodies; do
   for seed in $seeds; do
     run "$out/$body/odm-seed$seed" finetune --body "$body" --from "$pre" --preset "$preset" --steps "$steps" \
@@ -55,11 +69,21 @@ for body in $bodies; do
   done
 done
 
+if [ "$unimal" != none ]; then
+  for seed in $seeds; do
+    run "$out/unimal/odm-seed$seed" finetune --unimal "$unimal" --from "$upre" --preset "$preset" --steps "$usteps" \
+      --envs "$uenvs" --eval-episodes "$uepisodes" --seed "$seed" --threads "$threads"
+    run "$out/unimal/wo-pretrain-seed$seed" finetune --unimal "$unimal" --preset "$preset" --steps "$usteps" \
+      --envs "$uenvs" --eval-episodes "$uepisodes" --seed "$seed" --threads "$threads"
+  done
+fi
+
 # The table: mean over seeds of each run's 100-episode mean (and the std across seeds), the first
 # iteration's training return (the pretrained start) and the mean wall time.
-python3 - "$out" "$steps" "$bodies" "$seeds" <<'PY'
+python3 - "$out" "$steps" "$bodies" "$seeds" "$unimal" "$usteps" "$uepisodes" <<'PY'
 import csv, json, os, re, statistics, sys
 out, steps, bodies, seeds = sys.argv[1], sys.argv[2], sys.argv[3].split(), sys.argv[4].split()
+unimal, usteps, uepisodes = sys.argv[5], sys.argv[6], sys.argv[7]
 def first_return(d):
     try:
         rows = list(csv.DictReader(open(os.path.join(d, "progress.csv"))))
@@ -81,5 +105,32 @@ for body in bodies:
         firsts = [first_return(d) for d in dirs]
         walls = [wall(d) for d in dirs]
         print(f"| {body} | {kind} | {statistics.mean(means):.1f} +- {sd:.1f} | {statistics.mean(firsts):.1f} | {statistics.mean(walls):.0f} |")
-print(f"\nbudget: {steps} steps per run; seeds {' '.join(seeds)}")
+def bodies_eval(d, last):  # a many-body run: the mean over bodies of each body's mean return
+    try:
+        rows = list(csv.DictReader(open(os.path.join(d, "evaluations.csv"))))
+    except Exception:
+        return float("nan"), 0
+    if not rows:
+        return float("nan"), 0
+    it = max(int(r["iteration"]) for r in rows) if last else 0
+    per = {}
+    for r in rows:
+        if int(r["iteration"]) == it:
+            per.setdefault(r["body"], []).append(float(r["return"]))
+    return statistics.mean(statistics.mean(v) for v in per.values()), len(per)
+if unimal != "none":
+    for kind in ["odm", "wo-pretrain"]:
+        dirs = [os.path.join(out, "unimal", f"{kind}-seed{s}") for s in seeds]
+        done = [d for d in dirs if os.path.exists(os.path.join(d, "log.txt")) and "done at step" in open(os.path.join(d, "log.txt")).read()]
+        if not done:
+            continue
+        ends = [bodies_eval(d, True) for d in done]
+        starts = [bodies_eval(d, False)[0] for d in done]
+        means = [e[0] for e in ends]
+        sd = statistics.stdev(means) if len(means) > 1 else 0.0
+        walls = [wall(d) for d in done]
+        print(f"| unimal ({ends[0][1]} bodies at once, {uepisodes} det. episodes a body; start {statistics.mean(starts):.1f}) | {kind} | "
+              f"{statistics.mean(means):.1f} +- {sd:.1f} ({len(done)} seeds) | {statistics.mean(first_return(d) for d in done):.1f} | "
+              f"{statistics.mean(walls):.0f} |")
+print(f"\nbudget: {steps} steps per run ({usteps} on Unimal); seeds {' '.join(seeds)}")
 PY
