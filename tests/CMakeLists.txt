@@ -538,7 +538,7 @@ endif()
 
 # The ODM model (issue 13): small executables, the model's TUs compile slowly.
 odm_test_group(model_tests FILES model_gradient_test model_masking_test model_bodies_test model_acting_test
-  rl_odm_policy_test rl_windowed_actor_test BATCH 3 LIBS Threads::Threads)
+  rl_odm_policy_test rl_windowed_actor_test rl_odm_multibody_test BATCH 3 LIBS Threads::Threads)
 add_executable(model_golden_dump model_golden_dump.cpp)
 target_include_directories(model_golden_dump PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(model_golden_dump PRIVATE odm::odm odm_warnings)
@@ -635,6 +635,14 @@ if(TARGET odm_hdf5)
               ${CMAKE_CURRENT_BINARY_DIR}/main_job_plumbing_out)
     set_tests_properties(trainer.main_job_plumbing PROPERTIES
       PASS_REGULAR_EXPRESSION "main job plumbing: ok" TIMEOUT 300)
+  endif()
+  # odm finetune --unimal: one ODM policy on three Unimal bodies at once; per-body logs and
+  # evaluations; the folder and the list forms agree; Ctrl-C and --resume exact; bad input.
+  if(TARGET odm_mujoco AND EXISTS "${ODM_DATA_DIR}/unimal-100/xml")
+    add_test(NAME trainer.finetune_bodies
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/trainer/finetune_bodies.sh $<TARGET_FILE:odm_trainer>
+              ${ODM_DATA_DIR}/unimal-100/xml)
+    set_tests_properties(trainer.finetune_bodies PROPERTIES PASS_REGULAR_EXPRESSION "finetune bodies: ok" TIMEOUT 300)
   endif()
 endif()
 add_executable(pretrain_loss_golden_dump pretrain_loss_golden_dump.cpp)
