@@ -105,6 +105,35 @@ if(ODM_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
 
+# odm_test_programs: every target the tests and examples define, which scripts/test.sh builds
+# (not the benchmarks, which no test runs). One target, because the Makefile generator builds the
+# targets named on one command line one after another (its top-level Makefile is .NOTPARALLEL):
+# named one by one, a target of one file left the second core idle (docs/design/0059).
+function(odm_targets_below dir out)
+  get_property(found DIRECTORY ${dir} PROPERTY BUILDSYSTEM_TARGETS)
+  get_property(subdirs DIRECTORY ${dir} PROPERTY SUBDIRECTORIES)
+  foreach(sub IN LISTS subdirs)
+    odm_targets_below(${sub} below)
+    list(APPEND found ${below})
+  endforeach()
+  set(${out} ${found} PARENT_SCOPE)
+endfunction()
+if(ODM_IS_TOP_LEVEL AND (ODM_BUILD_TESTS OR ODM_BUILD_EXAMPLES))
+  add_custom_target(odm_test_programs)
+  foreach(dir tests examples)
+    if(NOT IS_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/${dir})
+      continue()
+    endif()
+    odm_targets_below(${CMAKE_CURRENT_SOURCE_DIR}/${dir} targets)
+    foreach(t IN LISTS targets)
+      get_target_property(type ${t} TYPE)
+      if(NOT type STREQUAL "INTERFACE_LIBRARY")
+        add_dependencies(odm_test_programs ${t})
+      endif()
+    endforeach()
+  endforeach()
+endif()
+
 # Installation: headers, the exported target, and a package config with its version file, so a
 # host project can find_package(odm 0.1) or add_subdirectory() this tree. With the examples
 # built, also the MuJoCo adapter (component `mujoco`, target odm::mujoco), the body files

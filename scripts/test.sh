@@ -6,11 +6,9 @@ cd "$(dirname "$0")/.."
 source scripts/packages.sh
 ensure_packages cmake make g++ libeigen3-dev googletest libgtest-dev libbenchmark-dev python3-torch libmujoco-dev libhdf5-dev python3-h5py libosmesa6-dev ffmpeg libopenmpi-dev openmpi-bin
 cmake --preset release >/dev/null
-# Every target but the benchmarks, which no test runs (2.4 of CI's 30 minutes on 2 cores,
-# docs/design/0059): benchmarks/run_compare.sh builds the ones it compares, and
-# `cmake --build build/release` builds them all.
-mapfile -t targets < <(cmake --build build/release --target help \
-  | sed -n 's/^\.\.\. \([A-Za-z0-9_]*\)$/\1/p' \
-  | grep -Ev '^(clean|depend|edit_cache|rebuild_cache|install|test|list_install_components|bench_.*|profile_model)$')
-cmake --build build/release -j"$(nproc)" --target "${targets[@]}"
+# Every target of the tests and examples, not the benchmarks, which no test runs (2.4 of CI's 30
+# minutes on 2 cores, docs/design/0059): benchmarks/run_compare.sh builds the ones it compares,
+# and `cmake --build build/release` builds them all. One aggregate target: make builds the
+# targets named on its command line one after another, each on too few files for both cores.
+cmake --build build/release -j"$(nproc)" --target odm_test_programs
 ctest --preset release -j"$(nproc)"

@@ -25,22 +25,10 @@ if [ "${1:-}" = "--all" ]; then
   cmake --build build/sanitize -j"$(nproc)"
   exec ctest --preset sanitize -j"$(nproc)" --timeout 900
 fi
-# The test executables are groups of test files (tests/CMakeLists.txt, docs/design/0059); these
-# hold exactly the input-facing files.
-targets=(odm_trainer env_info run_tests io_tests rl_input_tests)
-known_targets="$(cmake --build build/sanitize --target help)"  # whole: grep -q on a pipe cuts it (SIGPIPE)
-for t in mujoco_input_tests data_file_tests; do  # where MuJoCo and HDF5 were found
-  if grep -q " $t\$" <<< "$known_targets"; then targets+=("$t"); fi
-done
-# odm render's own test, where OSMesa was found (the trainer's render commands run either way).
-if grep -q ' mujoco_render_test$' <<< "$known_targets"; then
-  targets+=(mujoco_render_test)
-fi
-# odm pretrain end to end reads the datasets this program writes (where HDF5 was found).
-if grep -q ' pretrain_fixture_datasets$' <<< "$known_targets"; then
-  targets+=(pretrain_fixture_datasets)
-fi
-cmake --build build/sanitize -j"$(nproc)" --target "${targets[@]}"
+# The test executables are groups of test files (tests/CMakeLists.txt, docs/design/0059); the
+# target odm_input_facing_tests builds the trainer and the groups that hold exactly the
+# input-facing files (MuJoCo's, HDF5's and OSMesa's where they were found), in parallel.
+cmake --build build/sanitize -j"$(nproc)" --target odm_input_facing_tests
 # Tests of targets not built here are not discovered; the script tests that need other programs
 # (PyTorch golden files, the package consumer, compile-fail cases, the library examples
 # fit_function, ppo_reacher and own_environment, the data script) and the placeholders

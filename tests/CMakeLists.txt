@@ -672,3 +672,14 @@ foreach(t faults.odm_trainer trainer.pretrain_end_to_end example.odm_collect_and
     set_tests_properties(${t} PROPERTIES COST 100)
   endif()
 endforeach()
+
+# odm_input_facing_tests: what the sanitizer half of CI builds (scripts/test_sanitized.sh): the
+# trainer and every group of input-facing test files, where their dependencies were found. One
+# target, so make builds them in parallel (targets named on its command line go one at a time).
+add_custom_target(odm_input_facing_tests)
+foreach(t odm_trainer env_info run_tests io_tests rl_input_tests mujoco_input_tests data_file_tests
+    mujoco_render_test pretrain_fixture_datasets)
+  if(TARGET ${t})
+    add_dependencies(odm_input_facing_tests ${t})
+  endif()
+endforeach()
