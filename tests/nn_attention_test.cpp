@@ -310,6 +310,39 @@ TEST(TransformerStackLayer, CausalOutputsIgnoreLaterTokens) {
   EXPECT_GT((a.out.bottomRows(2) - b.out.bottomRows(2)).cwiseAbs().maxCoeff(), 1e-6);
 }
 
+// Acting reads only each sequence's last output: last_positions must give the full stack's rows
+// there, causal with leading padded keys (an episode younger than the window) as the time model
+// runs it, and its own gradients must check.
+TEST(TransformerStackLayer, LastPositionsEqualTheFullOutputsLastRows) {
+  std::mt19937_64 rng(33);
+  TransformerStack<double, 2> stack(3, 4, BlockOptions{8});
+  stack.reset(rng);
+  const Index batch = 3, t = 5;
+  BoolRows keep = BoolRows::Constant(batch, t, true);
+  keep(1, 0) = keep(1, 1) = false;  // sequence 1 starts two positions late
+  const MatrixXd x = test::random_matrix(batch * t, 4, 34);
+  Graph<double> g;
+  auto in = g.input(x.rows(), x.cols());
+  AttentionContext ctx{batch, true, g.mask(batch, t)};
+  ctx.key_mask->assign(keep);
+  auto full = stack(g, in, ctx);
+  auto last = stack.last_positions(g, in, ctx);
+  in.assign(x);
+  g.forward();
+  ASSERT_EQ(last.rows(), batch);
+  for (Index b = 0; b < batch; ++b)
+    EXPECT_LT((last.value().row(b) - full.value().row(b * t + t - 1)).cwiseAbs().maxCoeff(), 1e-12) << b;
+  const auto r = ad::check_gradients(
+      [&](Graph<double>& h, const V& v) {
+        AttentionContext c{batch, true, h.mask(batch, t)};
+        c.key_mask->assign(keep);
+        return stack.last_positions(h, v[0], c);
+      },
+      {ad::input("x", x)}, test::module_slots(stack));
+  EXPECT_TRUE(r.ok) << r.message;
+  EXPECT_THROW(stack.last_positions(g, in, AttentionContext{4, true, {}}), ShapeError);  // 15 rows, 4 sequences
+}
+
 TEST(EmbeddingLayer, LookupGradientAndBadIndex) {
   std::mt19937_64 rng(33);
   Embedding<double> emb(5, 3);

@@ -20,6 +20,8 @@
 namespace odm::rl {
 namespace {
 
+using Reacher = env::TimeLimit<env::PlanarReacher>;  // as its unity batch's other files spell it
+
 // Copy i's episodes last 2 + i steps. Observation: episode, step in episode, last action.
 class Counter {
  public:
@@ -119,7 +121,6 @@ TEST(WindowedActor, WindowsHoldTheEpisodesLastStepsAndExecutedActions) {
 }
 
 TEST(WindowedActor, EvaluatesTheOdmPolicyAndSteadyActingAllocatesNothing) {
-  using Reacher = env::TimeLimit<env::PlanarReacher>;
   env::VectorEnv<Reacher> venv([](Index) { return Reacher(env::PlanarReacher{}, 10); }, 4, 1);
   const env::Morphology& m = venv.morphology();
   model::ModelConfig c = test::tiny_config();

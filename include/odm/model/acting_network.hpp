@@ -84,11 +84,9 @@ class ActingNetwork {
     const ad::Var<S> seq =
         model.assemble_sequence(heads_, pointers_, a_tok, s_tok, N, T, &prompt_of_copy_);
     time_keys_ = heads_.mask(N, sequence_);
-    auto out = model.time_model_(heads_, seq, nn::AttentionContext{N, true, time_keys_});
-    ad::Indices last = heads_.indices(N);
-    for (Index b = 0; b < N; ++b)
-      last.mutable_data()[b] = b * sequence_ + (interleaved ? p + 2 * T : p + T - 1);
-    auto h_state = heads_.let(ad::gather_rows(out, last));
+    // Only the newest state token's output is read (the sequence's last row in either layout):
+    // the time model's last block runs its queries and feed-forward part on that row alone.
+    auto h_state = model.time_model_.last_positions(heads_, seq, nn::AttentionContext{N, true, time_keys_});
     ad::Var<S> a_hat = h_state;
     if (model.refine_action_) {
       current_keys_ = heads_.mask(N, K);

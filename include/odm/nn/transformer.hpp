@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "odm/ad/ops/elementwise.hpp"
+#include "odm/ad/ops/gather.hpp"
 #include "odm/ad/ops/transcendental.hpp"
 #include "odm/nn/attention.hpp"
 #include "odm/nn/layer_norm.hpp"
@@ -78,6 +79,25 @@ class TransformerBlock {
     return g.let(x + fc2(f));
   }
 
+  // Only the outputs at rows `rows` (one per sequence, the sequence's last position): the
+  // values of operator() at those rows, but the queries, the output projection and the
+  // feed-forward part run on those rows alone; keys and values still read every row. The last
+  // position of a causal sequence sees every key (the offset rule), so `self` applies as it is.
+  // For acting, where only the newest step's output is read.
+  ad::Var<S> at_rows(ad::Graph<S>& g, ad::Var<S> x, const ad::Indices& rows,
+                     const AttentionContext& self) const {
+    if (x.cols() != width())
+      throw_shape_mismatch("odm::nn::TransformerBlock", "input width differs from the block's",
+                           x.rows(), x.cols(), x.rows(), width());
+    if (has_cross())
+      throw UsageError("odm::nn::TransformerBlock::at_rows: a block with cross attention is not supported");
+    const auto h = g.let(ln1(x));
+    auto y = g.let(ad::gather_rows(x, rows) + attn(ad::gather_rows(h, rows), h, self));
+    const auto f = activation_ == Activation::relu ? g.let(ad::relu(fc1(ln2(y))))
+                                                   : g.let(ad::tanh(fc1(ln2(y))));
+    return g.let(y + fc2(f));
+  }
+
   template <class F>
   void visit(F&& f) {
     f("ln1", ln1), f("attn", attn);
@@ -121,6 +141,21 @@ class TransformerStack {
                         std::optional<ad::Var<S>> memory = std::nullopt,
                         const AttentionContext* cross = nullptr) const {
     for (const auto& b : blocks) x = b(g, x, self, memory, cross);
+    return ln_f ? g.let((*ln_f)(x)) : x;
+  }
+
+  // The output at each sequence's last position only (self.batch rows, sequence b's at row b):
+  // operator()'s rows L - 1, 2 L - 1, ... of a batch of sequences of L tokens, with the last
+  // block and ln_f computed on those rows alone (TransformerBlock::at_rows). No cross attention.
+  ad::Var<S> last_positions(ad::Graph<S>& g, ad::Var<S> x, const AttentionContext& self) const {
+    if (self.batch < 1 || x.rows() % self.batch != 0)
+      throw ShapeError("odm::nn::TransformerStack::last_positions: " + std::to_string(x.rows()) +
+                       " rows are not " + std::to_string(self.batch) + " sequences of equal length");
+    const Index L = x.rows() / self.batch;
+    ad::Indices last = g.indices(self.batch);
+    for (Index b = 0; b < self.batch; ++b) last.mutable_data()[b] = b * L + L - 1;
+    for (std::size_t i = 0; i + 1 < blocks.size(); ++i) x = blocks[i](g, x, self);
+    x = blocks.back().at_rows(g, x, last, self);
     return ln_f ? g.let((*ln_f)(x)) : x;
   }
 
