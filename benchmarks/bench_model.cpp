@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "bench_support.hpp"
+#include "rolling_windows.hpp"
 #include "odm/ad/ops/elementwise.hpp"
 #include "odm/ad/ops/mse.hpp"
 #include "odm/model/acting_network.hpp"
@@ -87,30 +88,6 @@ void BM_model_act_graph(benchmark::State& state) {
   state.counters["graph_MiB"] = double(g.bytes_reserved()) / (1 << 20);
 }
 
-// N copies' windows that move one step per call: the oldest step leaves, a new one (from a pool
-// of random steps) arrives; every copy's episode is older than the window.
-struct RollingWindows {
-  test::BatchData<S> data, pool;
-  Index N, T, K, next = 0;
-  RollingWindows(const env::Morphology& body, Index copies)
-      : data(body, copies, kWindow, 5, 0), pool(body, 1, 64, 6, 0), N(copies), T(kWindow),
-        K(body.joints) {}
-  void advance() {
-    for (Index b = 0; b < N; ++b) {
-      auto shift = [&](RowMatrix<S>& x, Index rows_per_step) {
-        S* base = x.data() + b * T * rows_per_step * x.cols();
-        std::copy(base + rows_per_step * x.cols(), base + T * rows_per_step * x.cols(), base);
-      };
-      shift(data.observations, K), shift(data.previous_actions, K), shift(data.exteroception, 1);
-      const Index r = b * T + T - 1, p = (next++) % 64;
-      data.observations.middleRows(r * K, K) = pool.observations.middleRows(p * K, K);
-      data.previous_actions.middleRows(r * K, K) = pool.previous_actions.middleRows(p * K, K);
-      if (data.exteroception.cols() > 0) data.exteroception.row(r) = pool.exteroception.row(p);
-      for (Index h = 0; h < T; ++h) data.timesteps(b, h) += 1;
-    }
-  }
-};
-
 void act(benchmark::State& state, bool reencode) {
   const env::Morphology body = body_of(state.range(0));
   const Index copies = state.range(1);
@@ -118,7 +95,7 @@ void act(benchmark::State& state, bool reencode) {
   std::mt19937_64 rng(1);
   m.reset(rng);
   model::ActingNetwork<S> net(m, family_name(state.range(0)), body, copies);
-  RollingWindows w(body, copies);
+  bench::RollingWindows<S> w(body, copies, kWindow);
   for (int i = 0; i < 2; ++i) w.advance(), net.forward(w.data.view());
   Index encoded = 0, calls = 0;
   for (auto _ : state) {

@@ -186,6 +186,8 @@ class ActingNetwork {
   // The graph the heads live in, for an adapter that adds statements after them (they run
   // at the end of every forward).
   ad::Graph<S>& heads_graph() { return heads_; }
+  // The graph that encodes a step's tokens (Enc_M and the step MLPs), for profiling.
+  ad::Graph<S>& encode_graph() { return encode_; }
 
   // Step positions the last forward ran through Enc_M (1: incremental, up to T_w: re-encoded).
   Index encoded_steps() const { return encoded_steps_; }
