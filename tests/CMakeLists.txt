@@ -520,6 +520,12 @@ if(TARGET odm_trainer AND TARGET odm_hdf5)
     add_test(NAME example.odm_collect_rejects_${name} COMMAND odm_trainer ${args})
     set_tests_properties(example.odm_collect_rejects_${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
   endforeach()
+  # No settings folder (a copied binary): odm collect refuses rather than skip a body's tuned file.
+  add_test(NAME example.odm_collect_rejects_no_settings_folder
+    COMMAND odm_trainer collect --body reacher2 --out ${CMAKE_CURRENT_BINARY_DIR}/odm_collect_no_settings)
+  set_tests_properties(example.odm_collect_rejects_no_settings_folder PROPERTIES
+    ENVIRONMENT "ODM_SETTINGS_DIR=${CMAKE_CURRENT_BINARY_DIR}/no-such-settings"
+    PASS_REGULAR_EXPRESSION "no settings folder found .*the pioneer for 'reacher2' would train without the body's tuned settings file")
   if(TARGET odm_mujoco)  # hopper, tiny: every level written, medium-expert = medium + expert
     add_test(NAME example.odm_collect_hopper_tiny
       COMMAND odm_trainer collect --body hopper --steps 8192 --level-steps 2000 --snapshot-every 4096

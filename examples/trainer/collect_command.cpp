@@ -716,8 +716,17 @@ Plan make_plan(const TrainCommandLine& cl) {
   rl::ppo_preset(preset);  // named if unknown
   p.settings.reset(preset);
   p.label = preset;
-  if (const std::string file = body_settings_file(p.body); !file.empty() && preset == "sb3" &&
-                                                           cl.flag_switch("body_settings", true)) {
+  // A pioneer's settings make its datasets: without the settings folder (an odm binary copied
+  // away from it, say) a body's tuned file would be skipped without a word, so say so and stop.
+  const bool body_settings = cl.flag_switch("body_settings", true);
+  if (body_settings && preset == "sb3" && body_settings_dir().empty() &&
+      !p.body.starts_with(kUnimalPrefix))
+    throw std::invalid_argument(
+        "no settings folder found (looked in $ODM_SETTINGS_DIR, then settings/ beside the odm "
+        "binary, then ../share/odm/settings): the pioneer for '" + p.body +
+        "' would train without the body's tuned settings file; set ODM_SETTINGS_DIR to odm's "
+        "examples/trainer/settings, or pass --body-settings false to train with the preset's defaults");
+  if (const std::string file = body_settings_file(p.body); !file.empty() && preset == "sb3" && body_settings) {
     p.settings.apply(read_settings_file(file, "body file " + file, "body settings"));
     p.label += " + " + fs::path(file).filename().string();
   }
