@@ -83,17 +83,21 @@ double max_rel(const A& a, const B& b) {
       .maxCoeff();
 }
 
-void equals_full_forward_in_double(ModelConfig config) {
+// N 3: both graphs run Enc_M as one pass over observations and actions; N 1: acting runs it as
+// two (3 token rows each, under OdmModel::kOnePassMinRows), the full forward as one.
+void equals_full_forward_in_double(ModelConfig config, Index N = 3) {
   const env::Morphology body = test::tiny_body();
   OdmModel<double> model(config, {family_of(body, "tiny")});
   std::mt19937_64 init(5);
   model.reset(init);
   nn::initialize(model, init, {{"bodies.tiny.log_std", nn::Init::uniform(0.5)}});
-  const Index N = 3, T = model.window();
+  const Index T = model.window();
   ActingNetwork<double> acting(model, "tiny", body, N);
   FullForward<double> full(model, "tiny", body, N);
   Episodes<double> ep(body, N, T);
-  auto reset = [](Index i, Index t) { return (i == 1 && t == 4) || (i == 2 && (t == 2 || t == 3)); };
+  auto reset = [N](Index i, Index t) {
+    return N == 1 ? t == 4 : (i == 1 && t == 4) || (i == 2 && (t == 2 || t == 3));
+  };
   for (Index t = 0; t < 10; ++t) {
     ep.step(reset);
     acting.forward(ep.view());
@@ -117,6 +121,9 @@ void equals_full_forward_in_double(ModelConfig config) {
 TEST(ActingNetwork, EqualsTheFullForwardInDouble) { equals_full_forward_in_double(test::tiny_config()); }
 TEST(ActingNetwork, EqualsTheFullForwardInDoubleStepTokens) {
   equals_full_forward_in_double(test::tiny_config(Layout::step_tokens));
+}
+TEST(ActingNetwork, EqualsTheFullForwardInDoubleOneCopy) {
+  equals_full_forward_in_double(test::tiny_config(), 1);
 }
 TEST(ActingNetwork, EqualsTheFullForwardInDoubleWithoutPromptOrRefinement) {
   equals_full_forward_in_double(test::tiny_config(Layout::interleaved, false, false));

@@ -411,6 +411,8 @@ class OdmModel {
     nn::AttentionContext joints_obs, joints_act;
     StepMasks<S> masks;                  // set from `morphology` for every row
   };
+  // Token rows a pass from which Enc_M runs observations and actions as one batch.
+  static constexpr Index kOnePassMinRows = 6;
   // per_sample: the cell masks get a row per step (several morphologies), else one.
   StepTokens encode_steps(ad::Graph<S>& g, const BodyModules<S>& body,
                           const env::Morphology& morphology, Index rows,
@@ -423,7 +425,10 @@ class OdmModel {
     t.previous_actions =
         g.input(rows * K, body.family.act_per_joint, ad::GradMode::none, "previous_actions");
     StepMasks<S>& mk = t.masks;
-    mk.obs_keys = g.mask(rows, K), mk.act_keys = g.mask(rows, K);
+    // One mask for both Enc_M passes (below): the observations' keys, then the actions'.
+    const ad::Mask both_keys = g.mask(2 * rows, K);
+    mk.obs_keys = ad::Mask(both_keys.mutable_data(), rows, K, both_keys.owner());
+    mk.act_keys = ad::Mask(both_keys.mutable_data() + rows * K, rows, K, both_keys.owner());
     mk.obs_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_observations");
     mk.act_present = g.input(rows * K, 1, ad::GradMode::none, "joint_has_actions");
     const Index cell_rows = per_sample ? rows : 1;
@@ -439,11 +444,23 @@ class OdmModel {
 
     t.joints_obs = {rows, false, obs_keys}, t.joints_act = {rows, false, act_keys};
     auto o_e = g.let(body.embed_o(g, t.observations) + body.joint_position(joint_ids));
-    auto o_p = morphology_encoder_(g, o_e, t.joints_obs);
     auto a_e = g.let(body.embed_a(g, t.previous_actions) + body.joint_position(joint_ids));
-    auto a_p = morphology_encoder_(g, a_e, t.joints_act);
-    t.o_z = g.let(ad::mul(o_p, ad::broadcast_cols(obs_present, e)));
-    t.a_z = g.let(ad::mul(a_p, ad::broadcast_cols(act_present, e)));
+    // Enc_M over the observations' and the actions' joint tokens as one batch of 2 rows
+    // sequences: each product reads its weight once for both, which for acting's few rows
+    // (12 for one Unimal copy) is most of its cost. Under kOnePassMinRows token rows a pass, a
+    // product runs as row updates reading the weight in place (kernels/gemm.hpp, few rows),
+    // where two passes cost less than one of twice the rows (hopper, one copy). 0058.
+    if (rows * K >= kOnePassMinRows) {
+      auto p_both = morphology_encoder_(g, g.let(ad::concat_rows(o_e, a_e)),
+                                        nn::AttentionContext{2 * rows, false, both_keys});
+      t.o_z = g.let(ad::mul(ad::slice_rows(p_both, 0, rows * K), ad::broadcast_cols(obs_present, e)));
+      t.a_z = g.let(ad::mul(ad::slice_rows(p_both, rows * K, rows * K), ad::broadcast_cols(act_present, e)));
+    } else {
+      auto o_p = morphology_encoder_(g, o_e, t.joints_obs);
+      auto a_p = morphology_encoder_(g, a_e, t.joints_act);
+      t.o_z = g.let(ad::mul(o_p, ad::broadcast_cols(obs_present, e)));
+      t.a_z = g.let(ad::mul(a_p, ad::broadcast_cols(act_present, e)));
+    }
     ad::Var<S> s_in = body.embed_x
                           ? g.let(ad::concat_cols(ad::merge_rows(t.o_z, K),
                                                   (*body.embed_x)(g, t.exteroception)))
