@@ -389,6 +389,29 @@ void freeze_backbone(Model& m) {
   m.visit_backbone([&](const std::string& name, auto&) { nn::freeze(m, name); });
 }
 
+// timing.csv: where each iteration's time went: the rollout, and of it the environment's steps
+// (physics and the normalising wrappers) and the acting forwards (sampling and the bootstrap
+// values included); then the update (epochs x minibatches: forward, backward, clip, AdamW).
+// A file of its own, so progress.csv stays equal between a run and its resumed twin.
+std::vector<run::Column<rl::IterationStats>> timing_columns() {
+  using S = rl::IterationStats;
+  return {{"iteration", [](const S& s) { return double(s.iteration); }, run::integer},
+          {"total_timesteps", [](const S& s) { return double(s.total_timesteps); }, run::integer},
+          {"rollout_seconds", [](const S& s) { return s.rollout_seconds; }},
+          {"env_seconds", [](const S& s) { return s.env_seconds; }},
+          {"acting_seconds", [](const S& s) { return s.acting_seconds; }},
+          {"update_seconds", [](const S& s) { return s.update_seconds; }}};
+}
+
+// The run's totals, with each part's share of rollout + update.
+void print_time_split(double rollout, double env, double acting, double update) {
+  const double total = std::max(rollout + update, 1e-12);
+  std::printf("time: rollouts %.2f s (environment %.2f s, acting %.2f s, other %.2f s), updates %.2f s; "
+              "shares: environment %.0f%%, acting %.0f%%, updates %.0f%%, other %.0f%%\n",
+              rollout, env, acting, rollout - env - acting, update, 100 * env / total, 100 * acting / total,
+              100 * update / total, 100 * (rollout - env - acting) / total);
+}
+
 
 // ---- Many bodies at once (--unimal DIR_OR_FILE[,...]; docs/finetuning.md, "Many bodies at once")
 
@@ -494,6 +517,7 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
       {"rollout/body_mean_return", [&](const PpoRow&) { return body_mean; }},
       {"rollout/bodies_seen", [&](const PpoRow&) { return bodies_seen; }, run::integer}};
   run::ProgressLog<PpoRow> log(dir.file("progress.csv"), ppo_row_columns(extra));
+  run::ProgressLog<rl::IterationStats> timing(dir.file("timing.csv"), timing_columns());
   run::ProgressLog<BodyEpisodeRow> episodes(dir.file("episodes.csv"), body_episode_columns());
   run::ProgressLog<BodyReturnRow> body_returns(dir.file("body_returns.csv"), body_return_columns());
   run::ProgressLog<BodyEpisodeRow> evaluations(dir.file("evaluations.csv"), body_episode_columns("episode"));
@@ -535,6 +559,7 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
       throw io::CheckpointError(resume + ": no run state in it to continue from");
     if (root) {
       log.resume(double(ppo.iteration()));
+      timing.resume(double(ppo.iteration()));
       episodes.resume(double(ppo.iteration()));
       body_returns.resume(double(ppo.iteration()));
       evaluations.resume(double(ppo.iteration()));
@@ -542,7 +567,7 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
     per_body.read(resumed->text("odm.finetune.body_returns"), resume);
     std::printf("resumed %s at step %ld: run state restored, continues exactly\n", resume.c_str(), ppo.timesteps());
   } else if (root) {
-    log.start(), episodes.start(), body_returns.start(), evaluations.start();
+    log.start(), timing.start(), episodes.start(), body_returns.start(), evaluations.start();
   }
   if (root) io::write_file_atomically(dir.file("settings.txt"), text);
   if (root) io::write_file_atomically(dir.file("bodies.csv"), bodies_csv(names));
@@ -604,7 +629,7 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
   io::Progress progress(std::max(iterations * per, 1L), "finetune", 1.0);
   long next_checkpoint = (first / s.checkpoint_every + 1) * s.checkpoint_every;
   long next_eval = s.eval_every > 0 ? (first / s.eval_every + 1) * s.eval_every : std::numeric_limits<long>::max();
-  double rollout_seconds = 0, update_seconds = 0;
+  double rollout_seconds = 0, update_seconds = 0, env_seconds = 0, acting_seconds = 0;
   bool evaluated_last = false;
   std::vector<env::BodyEpisode> finished;
   finished.reserve(std::size_t(4 * s.envs));
@@ -643,8 +668,9 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
       progress.update(stats.total_timesteps - first, {{"ep_rew_mean", stats.ep_rew_mean},
                                                       {"body_mean", body_mean},
                                                       {"eval", row.eval_return}});
-      if (root) log.append(row);
+      if (root) log.append(row), timing.append(stats);
       rollout_seconds += stats.rollout_seconds, update_seconds += stats.update_seconds;
+      env_seconds += stats.env_seconds, acting_seconds += stats.acting_seconds;
       if (flags.inject_nan > 0 && stats.iteration == flags.inject_nan) {
         auto& p = ppo.optimizer().params()[0];
         std::fprintf(stderr, "odm finetune: --debug-inject-nan: parameter '%s' set to NaN after iteration %ld\n",
@@ -655,7 +681,7 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
       double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all
       if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
       if (stats.total_timesteps >= next_checkpoint || stopping > 0) {
-        if (root) log.sync(), episodes.sync(), body_returns.sync(), evaluations.sync();
+        if (root) log.sync(), timing.sync(), episodes.sync(), body_returns.sync(), evaluations.sync();
         save(ckpt);
         next_checkpoint = (stats.total_timesteps / s.checkpoint_every + 1) * s.checkpoint_every;
       }
@@ -682,7 +708,7 @@ int finetune_bodies(const FinetuneSettings& s, const std::vector<std::string>& n
   std::printf("done at step %ld: ep_rew_mean %.3f, body mean %.3f over %ld bodies; wrote %s, progress.csv, body_returns.csv\n",
               ppo.timesteps(), ppo.stats().ep_rew_mean, per_body.mean().first, per_body.mean().second, ckpt.c_str());
   if (evaluated_last) print_evaluation(ppo.timesteps());
-  std::printf("time: rollouts %.2f s, updates %.2f s\n", rollout_seconds, update_seconds);
+  print_time_split(rollout_seconds, env_seconds, acting_seconds, update_seconds);
   return 0;
 }
 
@@ -859,6 +885,7 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
       const std::vector<run::Column<PpoRow>> extra = {
           {"train/pretrain_loss", [](const PpoRow& r) { return r.ppo.auxiliary_loss; }}};
       run::ProgressLog<PpoRow> log(dir.file("progress.csv"), ppo_row_columns(extra));
+      run::ProgressLog<rl::IterationStats> timing(dir.file("timing.csv"), timing_columns());
       run::ProgressLog<EpisodeRow> episodes(dir.file("episodes.csv"), episode_columns("copy"));
       run::ProgressLog<EpisodeRow> evaluations(dir.file("evaluations.csv"), episode_columns("episode"));
       const std::string text = settings_text(s);
@@ -894,12 +921,13 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
           throw io::CheckpointError(resume + ": no run state in it to continue from");
         if (root) {
           log.resume(double(ppo.iteration()));
+          timing.resume(double(ppo.iteration()));
           episodes.resume(double(ppo.iteration()));
           evaluations.resume(double(ppo.iteration()));
         }
         std::printf("resumed %s at step %ld: run state restored, continues exactly\n", resume.c_str(), ppo.timesteps());
       } else if (root) {
-        log.start(), episodes.start(), evaluations.start();
+        log.start(), timing.start(), episodes.start(), evaluations.start();
       }
       if (root) io::write_file_atomically(dir.file("settings.txt"), text);
       const long first = ppo.timesteps(), per = s.envs * long(config.steps_per_env);
@@ -946,7 +974,7 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
       io::Progress progress(std::max(iterations * per, 1L), "finetune", 1.0);
       long next_checkpoint = (first / s.checkpoint_every + 1) * s.checkpoint_every;
       long next_eval = s.eval_every > 0 ? (first / s.eval_every + 1) * s.eval_every : std::numeric_limits<long>::max();
-      double rollout_seconds = 0, update_seconds = 0;
+      double rollout_seconds = 0, update_seconds = 0, env_seconds = 0, acting_seconds = 0;
       rl::EvaluationResult last_eval;
       try {
         ppo.learn(s.steps, [&](const rl::IterationStats& stats) {
@@ -965,8 +993,9 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
           progress.update(stats.total_timesteps - first, {{"ep_rew_mean", stats.ep_rew_mean},
                                                           {"ep_len", stats.ep_len_mean},
                                                           {"eval", row.eval_return}});
-          if (root) log.append(row);
+          if (root) log.append(row), timing.append(stats);
           rollout_seconds += stats.rollout_seconds, update_seconds += stats.update_seconds;
+      env_seconds += stats.env_seconds, acting_seconds += stats.acting_seconds;
           if (inject_nan > 0 && stats.iteration == inject_nan) {
             auto& p = ppo.optimizer().params()[0];
             std::fprintf(stderr, "odm finetune: --debug-inject-nan: parameter '%s' set to NaN after iteration %ld\n",
@@ -977,7 +1006,7 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
           double stopping = stop.requested() ? 1 : 0;  // a signal to any rank stops them all
           if (ranks > 1) comm.sum(std::span<double>(&stopping, 1));
           if (stats.total_timesteps >= next_checkpoint || stopping > 0) {
-            if (root) log.sync();
+            if (root) log.sync(), timing.sync();
             save(ckpt);
             next_checkpoint = (stats.total_timesteps / s.checkpoint_every + 1) * s.checkpoint_every;
           }
@@ -1006,7 +1035,7 @@ int finetune(int argc, char** argv, dist::Communicator& comm) {
         std::printf("evaluation at step %ld (%ld episodes, deterministic): return %.3f +- %.3f, length %.1f\n",
                     ppo.timesteps(), long(last_eval.episodes), last_eval.mean_return, last_eval.std_return,
                     last_eval.mean_length);
-      std::printf("time: rollouts %.2f s, updates %.2f s\n", rollout_seconds, update_seconds);
+      print_time_split(rollout_seconds, env_seconds, acting_seconds, update_seconds);
       return 0;
     };
     if (config.normalize_observations && config.normalize_rewards) return run(envs.reward);

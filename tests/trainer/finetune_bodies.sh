@@ -5,6 +5,8 @@
 #   * progress.csv carries the mean over bodies, body_returns.csv rows of each body, episodes.csv
 #     and evaluations.csv the body of every row, bodies.csv their names; the final evaluation is
 #     printed per body and on average, and odm eval of the checkpoint repeats it per body;
+#   * timing.csv splits each iteration's rollout into environment and acting time, and the log
+#     prints the run's shares;
 #   * a run stopped by a (simulated) Ctrl-C and resumed writes what the uninterrupted run writes;
 #   * bad input (--body beside a set, a folder without bodies) is refused by name.
 # Usage: finetune_bodies.sh <odm> <unimal xml folder>
@@ -28,6 +30,27 @@ head -1 "$dir/a/body_returns.csv" | grep -qx "iteration,total_timesteps,body,ret
 [ "$(tail -n +2 "$dir/a/body_returns.csv" | cut -d, -f3 | sort -u | wc -l)" -ge 2 ] || fail "body_returns.csv rows of fewer than 2 bodies" "$dir/a/body_returns.csv"
 head -1 "$dir/a/progress.csv" | grep -q "rollout/body_mean_return,rollout/bodies_seen" || fail "progress.csv lacks the body mean"
 [ "$(tail -n +2 "$dir/a/evaluations.csv" | cut -d, -f4 | sort -u | tr '\n' ' ')" = "0 1 2 " ] || fail "evaluations.csv bodies" "$dir/a/evaluations.csv"
+timing() {  # $1: a run folder whose timing.csv has one row per iteration, the parts within the rollout
+  python3 - "$1" <<'PY'
+import csv, sys
+d = sys.argv[1]
+rows = list(csv.DictReader(open(f"{d}/timing.csv")))
+want = ["iteration", "total_timesteps", "rollout_seconds", "env_seconds", "acting_seconds", "update_seconds"]
+if not rows or list(rows[0]) != want:
+    sys.exit(f"timing.csv: no rows or header is not {want}")
+if [int(r["iteration"]) for r in rows] != list(range(1, len(rows) + 1)):
+    sys.exit("timing.csv: not one row per iteration")
+if len(rows) != sum(1 for _ in open(f"{d}/progress.csv")) - 1:
+    sys.exit("timing.csv and progress.csv have different row counts")
+for r in rows:
+    env, act, roll, upd = (float(r[k]) for k in ("env_seconds", "acting_seconds", "rollout_seconds", "update_seconds"))
+    if not (env > 0 and act > 0 and upd > 0 and env + act <= roll):
+        sys.exit(f"timing.csv: row {r} is not environment + acting within the rollout, all positive")
+PY
+}
+timing "$dir/a" || fail "timing.csv" "$dir/a/timing.csv"
+grep -q "time: rollouts .* (environment .* s, acting .* s, other .* s), updates .* s; shares: environment" "$dir/a.log" ||
+  fail "no time split in the log" "$dir/a.log"
 
 # The comma-separated form: the same run.
 "$odm" finetune --unimal "$list" "${common[@]}" --out "$dir/b" > "$dir/b.log" 2>&1 || fail "list run failed" "$dir/b.log"
@@ -48,6 +71,7 @@ same "$dir/a" "$dir/b" || fail "the folder and the list differ"
 "$odm" finetune --resume "$dir/c/checkpoint.safetensors" --out "$dir/c" > "$dir/c2.log" 2>&1 || fail "resume failed" "$dir/c2.log"
 grep -q "continues exactly" "$dir/c2.log" || fail "not resumed" "$dir/c2.log"
 same "$dir/a" "$dir/c" || fail "the resumed run differs"
+timing "$dir/c" || fail "timing.csv of the resumed run" "$dir/c/timing.csv"
 
 "$odm" eval --checkpoint "$dir/a/checkpoint.safetensors" --episodes 2 > "$dir/eval.log" 2>&1 || fail "eval failed" "$dir/eval.log"
 grep -q "mean over 3 bodies: return" "$dir/eval.log" || fail "eval: no mean" "$dir/eval.log"

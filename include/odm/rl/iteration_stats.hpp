@@ -38,6 +38,8 @@ struct IterationStats {
   long n_updates = 0;             // train/n_updates: epochs so far (SB3 counts so)
   int epochs_run = 0;             // < epochs when approx-KL stopped the iteration early
   double rollout_seconds = 0;     // this iteration's time in the rollout (environment + acting)
+  double env_seconds = 0;         // ... of it in the environment's step (physics and its wrappers)
+  double acting_seconds = 0;      // ... of it in the policy's acting forward and the sampling
   double update_seconds = 0;      // ... and in the update (GAE excluded: it is in the rollout)
 };
 

@@ -269,6 +269,8 @@ class Ppo {
     const env::Morphology& m = env_.morphology();
     buffer_.clear();
     finished_.clear();  // keeps its capacity
+    using Clock = std::chrono::steady_clock;  // where the rollout's time goes: a few clock reads a step
+    Clock::duration acting{}, stepping{};
     for (Index t = 0; t < T; ++t) {
       const RowMatrix<double>& obs = env_.flat_observations();
       if (!obs.allFinite()) throw ValueError(where() + ", step " + std::to_string(t) +
@@ -276,11 +278,13 @@ class Ppo {
                                              std::to_string(first_bad_row(obs)) + ")");
       buffer_.store_observations(t, obs);
       buffer_.fill_step_windows(t, *windows_);
+      const auto act_start = Clock::now();
       actor_.forward(windows_->view());
       for (Index q = 0; q < local_shards_; ++q)
         actor_.sample(rngs_[std::size_t(q)], false, buffer_.actions_at(t),
                       std::span<double>(buffer_.log_probs.row(t).data(), std::size_t(N)),
                       q * copies_per_shard_, (q + 1) * copies_per_shard_);
+      acting += Clock::now() - act_start;
       buffer_.means_at(t) = actor_.mean();
       const auto ls = actor_.log_std();
       if (ls.rows() == 1)
@@ -295,7 +299,9 @@ class Ppo {
                          std::to_string(first_bad_row(env_actions_)) + ")");
       clip_to_bounds(m, env_actions_);
       buffer_.store_executed_actions(t, env_actions_);
+      const auto step_start = Clock::now();
       env_.step(env_actions_);
+      stepping += Clock::now() - step_start;
       const Eigen::VectorXd& r = env_.rewards();
       for (Index i = 0; i < N; ++i) {
         if (!std::isfinite(r[i]))
@@ -317,6 +323,7 @@ class Ppo {
     timesteps_ += long(T * N) * comm_.size();  // the run's steps: every rank's
     // Bootstrap values: the observation after the last step, then every truncation, N at a time
     // (rows past `count` keep older windows, whose values are not read).
+    const auto bootstrap_start = Clock::now();  // acting too: the value forwards
     for (Index i = 0; i < N; ++i)
       buffer_.fill_next_window(i, env_.flat_observations().row(i), *windows_, i);
     actor_.forward(windows_->view());
@@ -328,6 +335,9 @@ class Ppo {
       const auto v = actor_.value();
       for (Index k = 0; k < count; ++k) buffer_.set_final_value(begin + k, double(v(k, 0)));
     }
+    acting += Clock::now() - bootstrap_start;
+    stats_.env_seconds = std::chrono::duration<double>(stepping).count();
+    stats_.acting_seconds = std::chrono::duration<double>(acting).count();
     if (!buffer_.final_values.allFinite() || !buffer_.last_values.allFinite() ||
         !buffer_.values.allFinite())
       throw ValueError(where() + ": the value head returned a NaN or infinity");
