@@ -13,6 +13,10 @@ target_include_directories(bench_model PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 # MetaMorph's model work in a PPO iteration, timed for benchmarks/compare_metamorph.py.
 add_executable(bench_metamorph bench_metamorph.cpp)
 target_link_libraries(bench_metamorph PRIVATE odm::odm odm_warnings)
+# ODM finetuning's model work (acting, an update step), timed for benchmarks/compare_finetune.py.
+add_executable(bench_finetune bench_finetune.cpp)
+target_link_libraries(bench_finetune PRIVATE odm::odm odm_warnings)
+target_include_directories(bench_finetune PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 # A Decision Transformer train step (issue 17, item 6); the tests' hopper-sized body.
 add_executable(bench_dt bench_dt.cpp)
 target_link_libraries(bench_dt PRIVATE odm::odm odm_warnings benchmark::benchmark)

@@ -6,6 +6,7 @@
 #   bash benchmarks/run_compare.sh --model [--update-doc docs/benchmarks.md]        ODM model, issue 13
 #   bash benchmarks/run_compare.sh --metamorph [--update-doc docs/benchmarks.md]    MetaMorph's PPO work, issue 17
 #   bash benchmarks/run_compare.sh --dt [--update-doc docs/baselines.md]            DT train step, issue 17
+#   bash benchmarks/run_compare.sh --finetune [--update-doc docs/finetuning.md]     ODM finetuning's model work, issue 16
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake --preset release -DODM_BUILD_BENCHMARKS=ON >/dev/null
@@ -13,6 +14,7 @@ targets="bench_ad bench_gemm bench_transformer"
 [[ "${1:-}" == "--model" ]] && targets=bench_model
 [[ "${1:-}" == "--metamorph" ]] && targets=bench_metamorph
 [[ "${1:-}" == "--dt" ]] && targets=bench_dt
+[[ "${1:-}" == "--finetune" ]] && targets=bench_finetune
 # shellcheck disable=SC2086
 cmake --build build/release --target $targets -j"$(nproc)"
 # The environment pins OpenBLAS to its AVX2 kernels (OPENBLAS_CORETYPE); unpinned here only, so
@@ -37,6 +39,12 @@ if [[ "${1:-}" == "--dt" ]]; then
   exec env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE \
     MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=1073741824 \
     /usr/bin/python3 benchmarks/compare_dt.py build/release/benchmarks/bench_dt "$@"
+fi
+if [[ "${1:-}" == "--finetune" ]]; then
+  shift  # thread counts are set per run by the script itself
+  exec env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE \
+    MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=1073741824 \
+    /usr/bin/python3 benchmarks/compare_finetune.py build/release/benchmarks/bench_finetune "$@"
 fi
 if [[ "${1:-}" == "--transformer" ]]; then
   shift  # thread counts are set per run by the script itself
