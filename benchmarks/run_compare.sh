@@ -9,6 +9,9 @@
 #   bash benchmarks/run_compare.sh --finetune [--update-doc docs/finetuning.md]     ODM finetuning's model work, issue 16
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source scripts/packages.sh
+# OpenBLAS as libblas.so.3: without it PyTorch runs on the reference BLAS, which the scripts refuse.
+ensure_packages cmake make g++ libeigen3-dev libbenchmark-dev python3-torch libopenblas0-pthread
 cmake --preset release -DODM_BUILD_BENCHMARKS=ON >/dev/null
 targets="bench_ad bench_gemm bench_transformer"
 [[ "${1:-}" == "--model" ]] && targets=bench_model
