@@ -16,7 +16,7 @@ target_link_libraries(bench_metamorph PRIVATE odm::odm odm_warnings)
 # ODM finetuning's model work (acting, an update step), timed for benchmarks/compare_finetune.py.
 add_executable(bench_finetune bench_finetune.cpp)
 target_link_libraries(bench_finetune PRIVATE odm::odm odm_warnings)
-target_include_directories(bench_finetune PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_include_directories(bench_finetune PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/examples)
 # A Decision Transformer train step (issue 17, item 6); the tests' hopper-sized body.
 add_executable(bench_dt bench_dt.cpp)
 target_link_libraries(bench_dt PRIVATE odm::odm odm_warnings benchmark::benchmark)

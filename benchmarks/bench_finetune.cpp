@@ -36,6 +36,7 @@
 #include "odm/rl/ppo_config.hpp"
 #include "odm/rl/ppo_minibatch.hpp"
 #include "support/model_bodies.hpp"
+#include "trainer/pretrain_settings.hpp"
 
 using namespace odm;
 
@@ -44,18 +45,6 @@ namespace {
 using Policy = rl::OdmActorCritic<float>;
 constexpr Index kUnimalBodies = 10;
 
-// `odm finetune --model small` (examples/trainer/pretrain_settings.hpp).
-model::ModelConfig small_model() {
-  model::ModelConfig c = model::paper_preset();
-  c.preset = "small";
-  c.width = 64;
-  c.encoder_layers = 2;
-  c.encoder_ffn = 256;
-  c.time_layers = 2;
-  c.time_ffn = 256;
-  c.timestep_origin = model::TimestepOrigin::window;
-  return c;
-}
 
 // `odm finetune`'s tuned preset: SB3's PPO with weight decay 0.01 and the paper's eta_2.
 rl::PpoConfig tuned_ppo() {
@@ -156,7 +145,7 @@ int main(int argc, char** argv) {
   const Bodies b = bodies_of(body_name);
   const model::BodyFamily family =
       b.padded ? model::family_of(env::PaddedLayout::of(b.environment), "unimal") : model::family_of(b.environment, "hopper");
-  model::OdmModel<float> model(small_model(), {family});
+  model::OdmModel<float> model(examples::pretrain_model_preset("small"), {family});  // odm finetune --model small
   std::mt19937_64 rng(0);
   model.reset(rng);
   nn::init::constant(model.body(family.name).log_std, -1.0);  // the tuned preset's log_std_init
